@@ -1,0 +1,33 @@
+# Main config of `python -m eval`. Every part is a config group; override with
+# `group=option` (e.g. `estimator=pf start=known dataset=sim`) or a key (`particles=100`).
+defaults:
+  - dataset: default
+  - estimator: pf
+  - motion: seed
+  - measurement: seed
+  - resampler: multinomial
+  - extractor: max_weight
+  - start: unknown
+  - _self_
+
+# Number of particles (particle estimators only).
+particles: 1000
+# Seed of the run's numpy Generator: same config and seed, same numbers.
+seed: 0
+# null: resample after every measurement update (the report); a fraction f in (0, 1]:
+# resample only when ESS < f * particles.
+resample_threshold: null
+
+output:
+  plots: true          # write trajectory.png and error.png
+  snapshot_every: 50   # keep the belief every N steps for the trajectory plot
+  progress: auto       # progress bar: auto (only on a terminal), true, false
+
+hydra:
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${estimator.name}
+  sweep:
+    dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

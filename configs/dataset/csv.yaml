@@ -1,0 +1,3 @@
+# Any log in the project's CSV format: `dataset=csv dataset.path=FILE`.
+name: csv
+path: ???

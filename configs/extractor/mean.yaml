@@ -1,0 +1,2 @@
+# Weighted mean of the particles (circular mean for yaw).
+name: mean

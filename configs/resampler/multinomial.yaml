@@ -1,0 +1,2 @@
+# Resampling scheme (estimators/resampling.py).
+name: multinomial

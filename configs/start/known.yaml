@@ -1,0 +1,3 @@
+# Known start: every particle at the scenario's start pose.
+kind: known
+pose_std: [0.01, 0.01, 0.01]   # initial std (m, m, rad) for Kalman filters

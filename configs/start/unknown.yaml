@@ -1,0 +1,5 @@
+# Unknown start: uniform over the expected path's bounding box plus a margin,
+# yaw from the first compass reading.
+kind: unknown
+margin: 1.0    # m
+yaw_std: 0.0   # rad, spread added to the first compass reading

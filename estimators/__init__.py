@@ -1,0 +1,23 @@
+"""Estimators built on :mod:`models`; they know nothing of files, Hydra or the CLI.
+
+Recommended imports::
+
+    from estimators.base import Estimator, Prior, StepOutput
+    from estimators.particle_filter import ParticleFilter
+    from estimators import resampling, extraction, weights
+    from estimators.run import run_filter, FilterResult
+"""
+
+from estimators.base import Estimator, Prior, Snapshot, StepOutput
+from estimators.particle_filter import ParticleFilter
+from estimators.run import FilterResult, run_filter
+
+__all__ = [
+    "Estimator",
+    "FilterResult",
+    "ParticleFilter",
+    "Prior",
+    "Snapshot",
+    "StepOutput",
+    "run_filter",
+]

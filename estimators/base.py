@@ -1,0 +1,132 @@
+"""The estimator interface every filter implements (and students' submissions too).
+
+Recommended import: ``from estimators.base import Estimator, Prior, StepOutput``.
+
+An estimator is driven one time step at a time::
+
+    est.reset(prior, rng)
+    for k in range(T):
+        out = est.step(dt[k], controls[k], measurements[k])   # predict, then update if K > 0
+
+It never sees file names, configs or ground truth. ``step`` returns a :class:`StepOutput`
+(estimate, covariance, diagnostics); :meth:`Estimator.snapshot` returns what a plot of the
+belief needs (particles and weights, or a mean and covariance).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from models.base import StateSpace
+from models.errors import EstimationError
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Prior:
+    """The initial belief over the pose ``[x, y, yaw]``.
+
+    ``kind="known"``: every particle at ``pose`` (Kalman filters use ``pose_std`` as the initial
+    standard deviation). ``kind="unknown"``: positions uniform over ``box = (xmin, xmax, ymin,
+    ymax)``, yaw equal to ``pose[2]`` (the first compass reading) plus ``N(0, yaw_std^2)``.
+    """
+
+    kind: Literal["known", "unknown"]
+    pose: FloatArray
+    pose_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    box: tuple[float, float, float, float] | None = None
+    yaw_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("known", "unknown"):
+            raise EstimationError(f"start must be 'known' or 'unknown', got {self.kind!r}")
+        if self.kind == "unknown":
+            if self.box is None:
+                raise EstimationError("an unknown start needs a bounding box")
+            xmin, xmax, ymin, ymax = self.box
+            if not (xmax > xmin and ymax > ymin):
+                raise EstimationError(f"unknown start: empty bounding box {self.box}")
+        object.__setattr__(self, "pose", np.asarray(self.pose, dtype=np.float64).reshape(3))
+
+    def sample_poses(self, n: int, rng: np.random.Generator) -> FloatArray:
+        """``(n, 3)`` poses drawn from the prior (``known``: ``n`` copies of ``pose``)."""
+        if self.kind == "known":
+            return np.tile(self.pose, (n, 1))
+        assert self.box is not None
+        xmin, xmax, ymin, ymax = self.box
+        out = np.empty((n, 3))
+        out[:, 0] = rng.uniform(xmin, xmax, n)
+        out[:, 1] = rng.uniform(ymin, ymax, n)
+        out[:, 2] = self.pose[2] + self.yaw_std * rng.standard_normal(n)
+        return out
+
+    def mean_cov(self) -> tuple[FloatArray, FloatArray]:
+        """Gaussian moments of the prior, for the EKF/UKF."""
+        if self.kind == "known":
+            return self.pose.copy(), np.diag(np.square(self.pose_std))
+        assert self.box is not None
+        xmin, xmax, ymin, ymax = self.box
+        mean = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2, self.pose[2]])
+        var = [
+            (xmax - xmin) ** 2 / 12,
+            (ymax - ymin) ** 2 / 12,
+            max(self.yaw_std, self.pose_std[2]) ** 2,
+        ]
+        return mean, np.diag(var)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepOutput:
+    """What one step of an estimator reports.
+
+    ``mean`` is the state estimate ``(d,)``; ``cov`` its covariance ``(d, d)`` (the weighted
+    particle covariance for a PF); ``log_likelihood`` the predictive log-likelihood of this step's
+    measurement (NaN when nothing was measured); ``ess`` the effective sample size before
+    resampling (NaN for Kalman filters); ``recovered`` whether a degenerate belief was repaired.
+    """
+
+    mean: FloatArray
+    cov: FloatArray | None = None
+    ess: float = float("nan")
+    resampled: bool = False
+    updated: bool = False
+    log_likelihood: float = float("nan")
+    recovered: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class Snapshot:
+    """The belief for a plot: particles ``(N, d)`` with weights, or a Gaussian."""
+
+    particles: FloatArray | None = None
+    weights: FloatArray | None = None
+    mean: FloatArray | None = None
+    cov: FloatArray | None = None
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """A recursive state estimator over one :class:`~models.base.StateSpace`."""
+
+    @property
+    def state_space(self) -> StateSpace:
+        """The state the estimator tracks (dimension, angles, where the pose is)."""
+        ...
+
+    def reset(self, prior: Prior, rng: np.random.Generator) -> None:
+        """Initialise the belief from ``prior``; all later randomness comes from ``rng``."""
+        ...
+
+    def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
+        """Predict over ``dt`` with ``control``, then update with the ``(K, r)`` rows."""
+        ...
+
+    def snapshot(self) -> Snapshot:
+        """The current belief, for plots."""
+        ...

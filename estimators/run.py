@@ -1,0 +1,109 @@
+"""The one filtering loop: drive an estimator through an episode's steps.
+
+Recommended import: ``from estimators.run import run_filter, FilterResult``.
+
+``run_filter`` knows nothing of files or configs: it takes the arrays of an episode (times,
+controls, measurement rows), an :class:`~estimators.base.Estimator`, a prior and a generator,
+and returns a typed :class:`FilterResult`. Missed measurements (rows with NaN) are dropped before
+the estimator sees them, so every estimator skips the update the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimators.base import Estimator, FloatArray, Prior, Snapshot
+
+
+@dataclass(frozen=True, kw_only=True)
+class FilterResult:
+    """Per-step outputs of one run (``T`` steps, state dimension ``d``)."""
+
+    t: FloatArray  #: (T,) s
+    means: FloatArray  #: (T, d) estimates
+    covs: FloatArray  #: (T, d, d); NaN where the estimator gives none
+    ess: FloatArray  #: (T,) effective sample size before resampling (NaN for KFs)
+    resampled: np.ndarray  #: (T,) bool
+    updated: np.ndarray  #: (T,) bool: a measurement update happened
+    log_likelihood: FloatArray  #: (T,) predictive log-likelihood of the step's measurement
+    recovered: np.ndarray  #: (T,) bool: a degenerate belief was repaired on this step
+    step_time: FloatArray  #: (T,) s of estimator time per step
+    snapshots: dict[int, Snapshot] = field(default_factory=dict)  #: step -> belief for plots
+    runtime_s: float = 0.0  #: total estimator time (s), excluding set-up and I/O
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.t.shape[0])
+
+
+def clean_rows(rows: FloatArray) -> FloatArray:
+    """Drop measurement rows with a NaN (a missed detection)."""
+    r = np.asarray(rows, dtype=np.float64)
+    if r.size == 0:
+        return r.reshape(0, r.shape[-1] if r.ndim == 2 else 0)
+    r = np.atleast_2d(r)
+    keep = np.all(np.isfinite(r), axis=1)
+    return r if keep.all() else r[keep]
+
+
+def run_filter(
+    estimator: Estimator,
+    *,
+    t: FloatArray,
+    dt: FloatArray,
+    controls: Sequence[FloatArray] | FloatArray,
+    measurements: Sequence[FloatArray],
+    prior: Prior,
+    rng: np.random.Generator,
+    snapshot_every: int = 50,
+    progress: Callable[[int], None] | None = None,
+) -> FilterResult:
+    """Run ``estimator`` over the steps; snapshot the belief every ``snapshot_every`` steps."""
+    n = len(t)
+    d = estimator.state_space.dim
+    means = np.full((n, d), np.nan)
+    covs = np.full((n, d, d), np.nan)
+    ess = np.full(n, np.nan)
+    log_lik = np.full(n, np.nan)
+    step_time = np.zeros(n)
+    resampled = np.zeros(n, dtype=bool)
+    updated = np.zeros(n, dtype=bool)
+    recovered = np.zeros(n, dtype=bool)
+    snapshots: dict[int, Snapshot] = {}
+    rows = [clean_rows(m) for m in measurements]
+    start = time.perf_counter()
+    estimator.reset(prior, rng)
+    step_time[0] = time.perf_counter() - start
+    for k in range(n):
+        t0 = time.perf_counter()
+        out = estimator.step(float(dt[k]), controls[k], rows[k])
+        step_time[k] += time.perf_counter() - t0
+        means[k] = out.mean
+        if out.cov is not None:
+            covs[k] = out.cov
+        ess[k] = out.ess
+        log_lik[k] = out.log_likelihood
+        resampled[k] = out.resampled
+        updated[k] = out.updated
+        recovered[k] = out.recovered
+        if snapshot_every > 0 and (k % snapshot_every == 0 or k == n - 1):
+            snapshots[k] = estimator.snapshot()
+        if progress is not None:
+            progress(k)
+    return FilterResult(
+        t=np.asarray(t, dtype=np.float64),
+        means=means,
+        covs=covs,
+        ess=ess,
+        resampled=resampled,
+        updated=updated,
+        log_likelihood=log_lik,
+        recovered=recovered,
+        step_time=step_time,
+        snapshots=snapshots,
+        runtime_s=float(step_time.sum()),
+    )

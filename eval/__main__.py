@@ -1,0 +1,43 @@
+"""``python -m eval``: one evaluation run (a Hydra app; ``-m`` for sweeps).
+
+Exit codes: 0 success; 2 bad input (dataset, config); 130 interrupted (Ctrl-C).
+User errors print one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from models.errors import EstimationError
+
+
+@hydra.main(config_path="../configs", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> float | None:
+    from eval.runner import format_summary, run
+
+    out_dir = HydraConfig.get().runtime.output_dir
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    except Exception as exc:  # omegaconf's MissingMandatoryValue and interpolation errors
+        print(f"error: config: {exc}".splitlines()[0], file=sys.stderr)
+        sys.exit(2)
+    assert isinstance(plain, dict)
+    try:
+        result = run(plain, out_dir)  # type: ignore[arg-type]
+    except EstimationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    print(format_summary(result.metrics, out_dir))
+    value = result.metrics["path_rmse"]
+    return float(value) if value is not None else None
+
+
+if __name__ == "__main__":
+    main()

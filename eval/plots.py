@@ -1,0 +1,130 @@
+"""Figures of one run: the trajectory map (report Fig. 2/3) and the error plot (Fig. 4/5).
+
+They read a saved :class:`~eval.results.RunResult`, so they can be redrawn without re-running.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Ellipse
+
+from eval.results import RunResult
+
+
+def _save(fig: plt.Figure, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def covariance_ellipse(
+    mean: np.ndarray, cov: np.ndarray, n_std: float = 2.0, **kw: object
+) -> Ellipse:
+    """The ``n_std``-sigma ellipse of a 2-D Gaussian."""
+    vals, vecs = np.linalg.eigh(cov)
+    vals = np.clip(vals, 0.0, None)
+    angle = float(np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1])))
+    return Ellipse(
+        (float(mean[0]), float(mean[1])),
+        2 * n_std * float(np.sqrt(vals[1])),
+        2 * n_std * float(np.sqrt(vals[0])),
+        angle=angle,
+        **kw,
+    )
+
+
+def plot_trajectory(result: RunResult, path: Path) -> None:
+    """Expected path, GPS, truth (if any), estimate, and the belief every N steps."""
+    a = result.arrays
+    m = result.metrics
+    fig, ax = plt.subplots(figsize=(7.5, 7.8))
+    snap_keys = sorted(k for k in a if k.startswith("snap_particles_"))
+    for i, key in enumerate(snap_keys):
+        pts = a[key]
+        ax.scatter(
+            pts[:, 0],
+            pts[:, 1],
+            s=2,
+            c="tab:gray",
+            alpha=0.35,
+            lw=0,
+            label="particles (every 50 steps)" if i == 0 else None,
+        )
+    cov_keys = sorted(k for k in a if k.startswith("snap_cov_"))
+    for i, key in enumerate(cov_keys):
+        step = key.removeprefix("snap_cov_")
+        ell = covariance_ellipse(
+            a[f"snap_mean_{step}"][:2],
+            a[key][:2, :2],
+            fill=False,
+            color="tab:purple",
+            lw=1,
+            label="2σ covariance (every 50 steps)" if i == 0 else None,
+        )
+        ax.add_patch(ell)
+    path_xy = a["expected_path"]
+    ax.plot(path_xy[:, 0], path_xy[:, 1], "k--", lw=1.2, label="expected path")
+    if "gps" in a and np.isfinite(a["gps"]).any():
+        ax.plot(a["gps"][:, 0], a["gps"][:, 1], ".", color="tab:orange", ms=2, label="GPS")
+    if "truth" in a and np.isfinite(a["truth"]).any():
+        ax.plot(
+            a["truth"][:, 0], a["truth"][:, 1], "-", color="tab:green", lw=1, label="ground truth"
+        )
+    est = a["means"]
+    ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=1.4, label=f"{m['estimator']} estimate")
+    lm = a["landmarks"]
+    ax.plot(lm[:, 0], lm[:, 1], "r^", ms=8, label="landmark")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (east) [m]")
+    ax.set_ylabel("y (north) [m]")
+    title = f"{m['estimator']}"
+    if m.get("particles"):
+        title += f", {m['particles']} particles"
+    title += f", {m.get('start', '?')} start — path RMSE {m['path_rmse']:.3f} m"
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.09),
+        ncol=3,
+        fontsize=8,
+        markerscale=2,
+        frameon=False,
+    )
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_error(result: RunResult, path: Path) -> None:
+    """Running RMSE (eq. 6) and per-step residuals over time."""
+    s = result.steps
+    fig, ax = plt.subplots(figsize=(8.0, 4.5))
+    ax.plot(s["t"], s["path_error"], ".", ms=2, color="tab:gray", label="path error per step")
+    ax.plot(
+        s["t"], s["running_rmse"], "-", color="tab:blue", lw=1.5, label="running path RMSE (eq. 6)"
+    )
+    if "ate_error" in s and s["ate_error"].notna().any():
+        ax.plot(
+            s["t"],
+            s["ate_error"],
+            "-",
+            color="tab:green",
+            lw=0.8,
+            alpha=0.8,
+            label="error vs ground truth",
+        )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("error [m]")
+    m = result.metrics
+    ax.set_title(f"{m['estimator']}: path RMSE {m['path_rmse']:.3f} m", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,190 @@
+"""One evaluation run: config -> dataset, estimator, prior -> filter -> metrics, files, figures.
+
+Recommended import: ``from eval.runner import run``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from datasets.types import Episode
+from estimators.run import FilterResult, run_filter
+from eval import metrics, wiring
+from eval.results import RunResult, save_run
+
+#: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
+CHI2_2_LO, CHI2_2_HI = 0.0506356, 7.3777589
+
+
+def make_rng(seed: int) -> np.random.Generator:
+    """The run's generator: PCG64 seeded through a SeedSequence (same seed, same numbers)."""
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise wiring.ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    return np.random.default_rng(np.random.SeedSequence(seed))
+
+
+def summarize(
+    cfg: dict[str, Any], episode: Episode, fr: FilterResult, state_pose: tuple[int, int, int]
+) -> tuple[dict[str, Any], pd.DataFrame]:
+    """Metrics dict and the per-step table of a finished filter run."""
+    ix, iy, iyaw = state_pose
+    pose = fr.means[:, [ix, iy, iyaw]]
+    path_err = metrics.path_error(pose, episode.scenario.expected_path)
+    has_truth = episode.has_truth
+    truth = episode.truth if has_truth else None
+    ate_err = metrics.ate(pose, truth) if truth is not None else np.full(fr.n_steps, np.nan)
+    head_err = (
+        metrics.heading_error(pose[:, 2], truth[:, 2])
+        if truth is not None
+        else np.full(fr.n_steps, np.nan)
+    )
+    pose_covs = fr.covs[:, [ix, iy]][:, :, [ix, iy]]
+    nees = (
+        metrics.position_nees(pose, pose_covs, truth)
+        if truth is not None
+        else np.full(fr.n_steps, np.nan)
+    )
+    finite_nees = nees[np.isfinite(nees)]
+    est_name = cfg["estimator"]["name"]
+    is_pf = est_name in wiring.PARTICLE_ESTIMATORS
+    ll = fr.log_likelihood[np.isfinite(fr.log_likelihood)]
+    m: dict[str, Any] = {
+        "estimator": est_name,
+        "dataset": episode.name,
+        "dataset_source": episode.source,
+        "particles": cfg["particles"] if is_pf else None,
+        "resampler": cfg["resampler"]["name"] if is_pf else None,
+        "extractor": cfg["extractor"]["name"] if is_pf else None,
+        "motion": cfg["motion"]["name"],
+        "measurement": cfg["measurement"]["name"],
+        "start": cfg["start"]["kind"],
+        "seed": cfg["seed"],
+        "path_rmse": metrics.rmse(path_err),
+        "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,
+        "heading_rmse": metrics.rmse(head_err) if truth is not None else None,
+        "nees_mean": float(np.mean(finite_nees)) if finite_nees.size else None,
+        "nees_in_bounds": (
+            float(np.mean((finite_nees >= CHI2_2_LO) & (finite_nees <= CHI2_2_HI)))
+            if finite_nees.size
+            else None
+        ),
+        "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
+        "n_updates": int(fr.updated.sum()),
+        "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
+        "recoveries": int(fr.recovered.sum()),
+        "runtime_s": fr.runtime_s,
+        "step_time_mean_ms": float(np.mean(fr.step_time) * 1e3),
+        "step_time_max_ms": float(np.max(fr.step_time) * 1e3),
+        "n_steps": fr.n_steps,
+    }
+    steps = pd.DataFrame(
+        {
+            "t": fr.t,
+            "x": pose[:, 0],
+            "y": pose[:, 1],
+            "yaw": pose[:, 2],
+            "path_error": path_err,
+            "running_rmse": metrics.running_rmse(path_err),
+            "ate_error": ate_err,
+            "heading_error": head_err,
+            "nees": nees,
+            "ess": fr.ess,
+            "resampled": fr.resampled,
+            "updated": fr.updated,
+            "log_likelihood": fr.log_likelihood,
+            "recovered": fr.recovered,
+            "step_time_ms": fr.step_time * 1e3,
+        }
+    )
+    return m, steps
+
+
+def belief_arrays(episode: Episode, fr: FilterResult) -> dict[str, np.ndarray]:
+    """Arrays saved beside the metrics for plots and reports."""
+    arrays: dict[str, np.ndarray] = {
+        "t": fr.t,
+        "means": fr.means,
+        "covs": fr.covs,
+        "expected_path": episode.scenario.expected_path,
+        "landmarks": episode.scenario.landmarks,
+    }
+    if episode.truth is not None:
+        arrays["truth"] = episode.truth
+    if episode.gps is not None:
+        arrays["gps"] = episode.gps
+    for k, snap in fr.snapshots.items():
+        if snap.particles is not None:
+            arrays[f"snap_particles_{k:06d}"] = snap.particles
+        elif snap.mean is not None and snap.cov is not None:
+            arrays[f"snap_mean_{k:06d}"] = snap.mean
+            arrays[f"snap_cov_{k:06d}"] = snap.cov
+    return arrays
+
+
+def _progress(n: int, enabled: Any) -> Any:
+    show = sys.stderr.isatty() if enabled in (None, "auto") else bool(enabled)
+    if not show:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=n, unit="step", leave=False, mininterval=0.25)
+    return bar, (lambda k: bar.update(1))
+
+
+def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
+    """Run one configuration and write its outputs into ``out_dir``."""
+    out = Path(out_dir)
+    t_start = time.perf_counter()
+    episode = wiring.build_dataset(cfg["dataset"])
+    estimator = wiring.build_estimator(cfg, episode)
+    prior = wiring.build_prior(cfg["start"], episode)
+    rng = make_rng(cfg["seed"])
+    output = cfg.get("output", {})
+    bar, callback = _progress(episode.n_steps, output.get("progress", "auto"))
+    try:
+        fr = run_filter(
+            estimator,
+            t=episode.t,
+            dt=episode.dt,
+            controls=episode.controls,
+            measurements=episode.measurements,
+            prior=prior,
+            rng=rng,
+            snapshot_every=int(output.get("snapshot_every", 50)),
+            progress=callback,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    m, steps = summarize(cfg, episode, fr, estimator.state_space.pose_indices)
+    m["config"] = cfg
+    result = RunResult(metrics=m, steps=steps, arrays=belief_arrays(episode, fr))
+    if output.get("plots", True):
+        from eval.plots import plot_error, plot_trajectory
+
+        out.mkdir(parents=True, exist_ok=True)
+        plot_trajectory(result, out / "trajectory.png")
+        plot_error(result, out / "error.png")
+    m["wall_s"] = time.perf_counter() - t_start
+    save_run(result, out)
+    return result
+
+
+def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:
+    """The short summary the CLI prints."""
+    what = m["estimator"]
+    if m.get("particles"):
+        what += f" ({m['particles']} particles, {m['resampler']}, {m['extractor']})"
+    ate = "n/a (no ground truth)" if m["ate_rmse"] is None else f"{m['ate_rmse']:.4f} m"
+    return (
+        f"{what}, {m['start']} start, seed {m['seed']} on {m['dataset']} ({m['n_steps']} steps)\n"
+        f"  path RMSE {m['path_rmse']:.4f} m | ATE RMSE {ate} | "
+        f"filter time {m['runtime_s']:.2f} s\n"
+        f"  outputs: {out_dir}"
+    )

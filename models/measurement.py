@@ -1,0 +1,81 @@
+"""Measurement models.
+
+Recommended import: ``from models import measurement``.
+
+:class:`SeedPylonMeasurement` is the report's eq. (3)-(4): the lidar reading of the pylon is
+rotated into the global frame with the state's yaw (eq. 3 *corrected*, see :mod:`models.frames`)
+and compared with ``landmark - position`` (eq. 4)::
+
+    z = lidar_to_global(lidar, yaw) ,    h(x) = (X_L - x, Y_L - y)
+
+with a Gaussian likelihood of standard deviation ``sigma`` per axis. The Jacobian used by the
+EKF/UKF is that of ``h`` alone (``H = [[-1, 0, 0], [0, -1, 0]]``): as in the lab's Lab 3 EKF,
+the reading is rotated with the *predicted* yaw and then treated as given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.base import POSE_SPACE, FloatArray, GaussianMeasurementModel, StateSpace
+from models.errors import ModelError
+from models.frames import lidar_to_global
+
+
+@dataclass(frozen=True, kw_only=True)
+class SeedPylonMeasurement(GaussianMeasurementModel):
+    """Eq. (3)-(4): global-frame offset to one known landmark.
+
+    Parameters
+    ----------
+    landmark : (2,) array
+        Pylon position in the global frame, m.
+    sigma : float
+        Likelihood standard deviation per global axis, m.
+    state_space : StateSpace
+        Where the filter's state keeps x, y and yaw.
+    """
+
+    landmark: tuple[float, float] = (5.0, -5.0)
+    sigma: float = 0.2
+    state_space: StateSpace = POSE_SPACE
+    dim: int = 2
+    angle_indices: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.sigma) or self.sigma <= 0:
+            raise ModelError(f"measurement.sigma must be > 0 m, got {self.sigma}")
+        if len(self.landmark) != 2:
+            raise ModelError(f"measurement.landmark must be [x, y], got {self.landmark}")
+
+    def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
+        yaw = states[:, self.state_space.pose_indices[2]]
+        return lidar_to_global(np.asarray(row[:2])[None, :], yaw)
+
+    def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, _ = self.state_space.pose_indices
+        return np.stack(
+            [self.landmark[0] - states[:, ix], self.landmark[1] - states[:, iy]], axis=-1
+        )
+
+    def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, _ = self.state_space.pose_indices
+        h = np.zeros((2, self.state_space.dim))
+        h[0, ix] = -1.0
+        h[1, iy] = -1.0
+        return h
+
+    def noise_cov(self, row: FloatArray) -> FloatArray:
+        return np.eye(2) * self.sigma**2
+
+    def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
+        # Closed form of the Gaussian for the isotropic case: faster than the generic mixin.
+        states = np.asarray(states, dtype=np.float64)
+        total = np.zeros(states.shape[0])
+        norm = -np.log(2.0 * np.pi * self.sigma**2)
+        for row in np.atleast_2d(np.asarray(rows, dtype=np.float64)):
+            r = self.observed(row, states) - self.predict(states, row)
+            total += norm - 0.5 * np.sum(r * r, axis=1) / self.sigma**2
+        return total
