@@ -70,8 +70,9 @@ def test_round_trip_with_sidecar(tmp_path: Path) -> None:
 
 def test_sidecar_overrides_scenario(tmp_path: Path) -> None:
     p = _write(tmp_path, f"{HEADER}\n0,0,1,2,0,0,0,0\n0.1,0,1,2,0,0,0,0\n")
-    (tmp_path / "run.yaml").write_text("landmarks: [[1, 2], [3, 4]]\nexpected_path: [[0, 0], [3, 4]]\n"
-                                       "start_pose: [1, 1, 0.5]\n")
+    (tmp_path / "run.yaml").write_text(
+        "landmarks: [[1, 2], [3, 4]]\nexpected_path: [[0, 0], [3, 4]]\nstart_pose: [1, 1, 0.5]\n"
+    )
     ep = load_csv(p)
     np.testing.assert_allclose(ep.scenario.landmarks, [[1, 2], [3, 4]])
     assert ep.scenario.path_length == pytest.approx(5.0)
@@ -85,7 +86,10 @@ BAD = [
     (HEADER + ",t\n0,0,1,2,0,0,0,0,0\n", "duplicated column 't'"),
     (HEADER + "\n0,0,1,2,0,0,0,0\n0.1,abc,1,2,0,0,0,0\n", "line 3, column 'yaw': not a number"),
     (HEADER + "\n0,0,1,2,0,0,0,0\n0.1,,1,2,0,0,0,0\n", "line 3, column 'yaw': empty"),
-    (HEADER + "\n0,0,1,2,0,0,0,0\n0.1,inf,1,2,0,0,0,0\n", "line 3, column 'yaw': 'inf' is not a finite"),
+    (
+        HEADER + "\n0,0,1,2,0,0,0,0\n0.1,inf,1,2,0,0,0,0\n",
+        "line 3, column 'yaw': 'inf' is not a finite",
+    ),
     (HEADER + "\n0,0,1,2,0,0,0,0\n0,0,1,2,0,0,0,0\n", "line 3, column 't': duplicated time stamp"),
     (HEADER + "\n0.2,0,1,2,0,0,0,0\n0.1,0,1,2,0,0,0,0\n", "line 3, column 't': decreasing"),
     (HEADER + "\n0,0,1,2,0,0,0,0\n0.1,0,1,2,0,0\n", "line 3: 6 fields, header has 8"),

@@ -19,7 +19,9 @@ def test_pylon_straight_ahead_at_yaw_zero_is_east() -> None:
 
 def test_pylon_to_the_right_facing_north() -> None:
     # Facing north (yaw pi/2), "right" is east: lidar (2, 0) -> global (2, 0).
-    np.testing.assert_allclose(frames.lidar_to_global([2.0, 0.0], np.pi / 2), [2.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(
+        frames.lidar_to_global([2.0, 0.0], np.pi / 2), [2.0, 0.0], atol=1e-15
+    )
     # Facing west (yaw pi), straight ahead 1 m -> global (-1, 0); right 1 m -> north (0, 1).
     np.testing.assert_allclose(frames.lidar_to_global([0.0, 1.0], np.pi), [-1.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(frames.lidar_to_global([1.0, 0.0], np.pi), [0.0, 1.0], atol=1e-15)
@@ -45,8 +47,11 @@ def test_report_eq3_disagrees_with_its_frames_and_pi_half_minus_theta_fixes_it()
 
 
 def test_compass_degrees_clockwise_to_yaw() -> None:
-    np.testing.assert_allclose(frames.compass_deg_to_yaw([0.0, 90.0, 180.0, 270.0]),
-                               [0.0, -np.pi / 2, -np.pi, np.pi / 2], atol=1e-12)
+    np.testing.assert_allclose(
+        frames.compass_deg_to_yaw([0.0, 90.0, 180.0, 270.0]),
+        [0.0, -np.pi / 2, -np.pi, np.pi / 2],
+        atol=1e-12,
+    )
 
 
 def test_wrap_angle_range() -> None:
@@ -58,18 +63,28 @@ def test_wrap_angle_range() -> None:
 def test_rotation_matrix_matches_body_to_global() -> None:
     yaw = np.array([0.3, -1.2])
     pts = np.array([[1.0, 2.0], [-0.5, 0.25]])
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", frames.rotation(yaw), pts),
-                               frames.body_to_global(pts, yaw), atol=1e-14)
+    np.testing.assert_allclose(
+        np.einsum("nij,nj->ni", frames.rotation(yaw), pts),
+        frames.body_to_global(pts, yaw),
+        atol=1e-14,
+    )
 
 
 @given(finite, finite, angles)
 def test_round_trips(x: float, y: float, yaw: float) -> None:
     p = np.array([x, y])
-    np.testing.assert_allclose(frames.global_to_lidar(frames.lidar_to_global(p, yaw), yaw), p,
-                               atol=1e-9 * (1 + abs(x) + abs(y)))
+    np.testing.assert_allclose(
+        frames.global_to_lidar(frames.lidar_to_global(p, yaw), yaw),
+        p,
+        atol=1e-9 * (1 + abs(x) + abs(y)),
+    )
     np.testing.assert_allclose(frames.body_to_lidar(frames.lidar_to_body(p)), p)
-    np.testing.assert_allclose(frames.global_to_body(frames.body_to_global(p, yaw), yaw), p,
-                               atol=1e-9 * (1 + abs(x) + abs(y)))
+    np.testing.assert_allclose(
+        frames.global_to_body(frames.body_to_global(p, yaw), yaw),
+        p,
+        atol=1e-9 * (1 + abs(x) + abs(y)),
+    )
     # Rotations preserve length.
-    assert np.isclose(np.linalg.norm(frames.lidar_to_global(p, yaw)), np.hypot(x, y),
-                      rtol=1e-12, atol=1e-12)
+    assert np.isclose(
+        np.linalg.norm(frames.lidar_to_global(p, yaw)), np.hypot(x, y), rtol=1e-12, atol=1e-12
+    )

@@ -12,14 +12,20 @@ SQUARE = np.array([[0, 0], [10, 0], [10, -10], [0, -10], [0, 0]], dtype=float)
 
 def test_point_to_polyline_hand_values() -> None:
     pts = np.array([[5.0, 0.3], [5.0, -5.0], [11.0, 1.0], [-0.5, -4.0], [12.0, -5.0]])
-    np.testing.assert_allclose(metrics.point_to_polyline(pts, SQUARE), [0.3, 5.0, np.sqrt(2.0), 0.5, 2.0])
+    np.testing.assert_allclose(
+        metrics.point_to_polyline(pts, SQUARE), [0.3, 5.0, np.sqrt(2.0), 0.5, 2.0]
+    )
 
 
 def test_eq5_agrees_inside_the_square_and_beyond_corners() -> None:
     inside = np.array([[3.0, -0.2], [9.9, -4.0], [5.0, -5.0], [0.1, -9.0]])
-    np.testing.assert_allclose(metrics.report_eq5(inside), metrics.point_to_polyline(inside, SQUARE))
+    np.testing.assert_allclose(
+        metrics.report_eq5(inside), metrics.point_to_polyline(inside, SQUARE)
+    )
     corner = np.array([[11.0, 1.0], [-1.0, -11.0]])
-    np.testing.assert_allclose(metrics.report_eq5(corner), metrics.point_to_polyline(corner, SQUARE))
+    np.testing.assert_allclose(
+        metrics.report_eq5(corner), metrics.point_to_polyline(corner, SQUARE)
+    )
 
 
 def test_eq5_is_wrong_outside_one_bound() -> None:
@@ -31,8 +37,9 @@ def test_eq5_is_wrong_outside_one_bound() -> None:
 
 
 def test_running_rmse_eq6() -> None:
-    np.testing.assert_allclose(metrics.running_rmse(np.array([3.0, 4.0, 0.0])),
-                               [3.0, np.sqrt(12.5), np.sqrt(25 / 3)])
+    np.testing.assert_allclose(
+        metrics.running_rmse(np.array([3.0, 4.0, 0.0])), [3.0, np.sqrt(12.5), np.sqrt(25 / 3)]
+    )
     assert metrics.rmse(np.array([3.0, 4.0])) == pytest.approx(np.sqrt(12.5))
     assert np.isnan(metrics.rmse(np.array([np.nan])))
 
@@ -41,7 +48,9 @@ def test_ate_and_heading() -> None:
     est = np.array([[0.0, 0.0, 3.1], [1.0, 1.0, 0.0]])
     truth = np.array([[3.0, 4.0, -3.1], [1.0, 1.0, 0.5]])
     np.testing.assert_allclose(metrics.ate(est, truth), [5.0, 0.0])
-    np.testing.assert_allclose(metrics.heading_error(est[:, 2], truth[:, 2]), [2 * np.pi - 6.2, 0.5], atol=1e-12)
+    np.testing.assert_allclose(
+        metrics.heading_error(est[:, 2], truth[:, 2]), [2 * np.pi - 6.2, 0.5], atol=1e-12
+    )
 
 
 def test_position_nees_hand_value() -> None:

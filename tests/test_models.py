@@ -56,7 +56,9 @@ def test_motion_jacobian_matches_finite_differences() -> None:
         for j in range(3):
             d = np.zeros(3)
             d[j] = eps
-            num[:, j] = (m.mean((state + d)[None], u, 0.1)[0] - m.mean((state - d)[None], u, 0.1)[0]) / (2 * eps)
+            num[:, j] = (
+                m.mean((state + d)[None], u, 0.1)[0] - m.mean((state - d)[None], u, 0.1)[0]
+            ) / (2 * eps)
         np.testing.assert_allclose(jac, num, atol=1e-8)
 
 

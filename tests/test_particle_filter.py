@@ -32,8 +32,15 @@ def seed_cfg(particles: int, **over: Any) -> dict[str, Any]:
 def run_pf(ep: Episode, particles: int, start: str, seed: int) -> FilterResult:
     est = wiring.build_estimator(seed_cfg(particles), ep)
     prior = wiring.build_prior({"kind": start}, ep)
-    return run_filter(est, t=ep.t, dt=ep.dt, controls=ep.controls, measurements=ep.measurements,
-                      prior=prior, rng=make_rng(seed))
+    return run_filter(
+        est,
+        t=ep.t,
+        dt=ep.dt,
+        controls=ep.controls,
+        measurements=ep.measurements,
+        prior=prior,
+        rng=make_rng(seed),
+    )
 
 
 def path_rmse(ep: Episode, fr: FilterResult) -> float:
@@ -64,8 +71,12 @@ def test_unknown_start_1000_particles_under_0_3(full_episode: Episode) -> None:
 
 
 def test_known_start_beats_unknown_at_few_particles(full_episode: Episode) -> None:
-    known = np.mean([path_rmse(full_episode, run_pf(full_episode, 20, "known", s)) for s in range(4)])
-    unknown = np.mean([path_rmse(full_episode, run_pf(full_episode, 20, "unknown", s)) for s in range(4)])
+    known = np.mean(
+        [path_rmse(full_episode, run_pf(full_episode, 20, "known", s)) for s in range(4)]
+    )
+    unknown = np.mean(
+        [path_rmse(full_episode, run_pf(full_episode, 20, "unknown", s)) for s in range(4)]
+    )
     assert known < unknown, (known, unknown)
 
 
@@ -85,10 +96,19 @@ class _Hopeless(SeedPylonMeasurement):
 
 
 def test_all_minus_inf_weights_do_not_crash(short_episode: Episode) -> None:
-    pf = ParticleFilter(motion=SeedMotion(mean_speed=0.4), measurement=_Hopeless(), num_particles=50)
+    pf = ParticleFilter(
+        motion=SeedMotion(mean_speed=0.4), measurement=_Hopeless(), num_particles=50
+    )
     prior = Prior(kind="known", pose=np.zeros(3))
-    fr = run_filter(pf, t=short_episode.t, dt=short_episode.dt, controls=short_episode.controls,
-                    measurements=short_episode.measurements, prior=prior, rng=make_rng(0))
+    fr = run_filter(
+        pf,
+        t=short_episode.t,
+        dt=short_episode.dt,
+        controls=short_episode.controls,
+        measurements=short_episode.measurements,
+        prior=prior,
+        rng=make_rng(0),
+    )
     assert np.all(np.isfinite(fr.means))
     n_meas = sum(len(m) > 0 for m in short_episode.measurements)
     assert int(fr.recovered.sum()) == n_meas
@@ -99,7 +119,13 @@ def test_rejects_bad_settings() -> None:
     from models.errors import EstimationError
 
     with pytest.raises(EstimationError, match="particles"):
-        ParticleFilter(motion=SeedMotion(mean_speed=0.4), measurement=SeedPylonMeasurement(), num_particles=0)
+        ParticleFilter(
+            motion=SeedMotion(mean_speed=0.4), measurement=SeedPylonMeasurement(), num_particles=0
+        )
     with pytest.raises(EstimationError, match="resample_threshold"):
-        ParticleFilter(motion=SeedMotion(mean_speed=0.4), measurement=SeedPylonMeasurement(),
-                       num_particles=5, resample_threshold=1.5)
+        ParticleFilter(
+            motion=SeedMotion(mean_speed=0.4),
+            measurement=SeedPylonMeasurement(),
+            num_particles=5,
+            resample_threshold=1.5,
+        )

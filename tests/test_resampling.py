@@ -81,7 +81,9 @@ def test_low_variance_schemes_no_worse_than_multinomial() -> None:
     w = rng.dirichlet(np.ones(50))
     var = {}
     for name in SCHEMES:
-        counts = np.array([np.bincount(resampling.get(name)(rng, w, 50), minlength=50) for _ in range(3000)])
+        counts = np.array(
+            [np.bincount(resampling.get(name)(rng, w, 50), minlength=50) for _ in range(3000)]
+        )
         var[name] = counts.var(axis=0).sum()
     for name in ("systematic", "stratified", "residual"):
         assert var[name] <= var["multinomial"] * 1.02, var
@@ -93,8 +95,10 @@ def test_matches_filterpy_distribution() -> None:
 
     w = np.array([0.1, 0.25, 0.05, 0.6])
     rng = np.random.default_rng(3)
-    ours = np.array([np.bincount(resampling.systematic(rng, w, 4), minlength=4) for _ in range(4000)])
-    np.random.seed(3)  # filterpy uses the global RNG; only this comparison touches it
+    ours = np.array(
+        [np.bincount(resampling.systematic(rng, w, 4), minlength=4) for _ in range(4000)]
+    )
+    np.random.seed(3)  # noqa: NPY002 - filterpy draws from the global RNG; only this test touches it
     theirs = np.array([np.bincount(systematic_resample(w), minlength=4) for _ in range(4000)])
     # Systematic counts are floor or ceil of N w: both must share the support and the mean.
     for c in (ours, theirs):
@@ -104,7 +108,9 @@ def test_matches_filterpy_distribution() -> None:
 
 @settings(max_examples=200, deadline=None)
 @given(
-    st.lists(st.floats(0.0, 1.0, allow_nan=False), min_size=1, max_size=40).filter(lambda v: sum(v) > 1e-9),
+    st.lists(st.floats(0.0, 1.0, allow_nan=False), min_size=1, max_size=40).filter(
+        lambda v: sum(v) > 1e-9
+    ),
     st.integers(1, 60),
     st.sampled_from(SCHEMES),
     st.integers(0, 2**32 - 1),
@@ -122,5 +128,7 @@ def test_properties(raw: list[float], m: int, name: str, seed: int) -> None:
 
 
 def test_unknown_name_lists_valid() -> None:
-    with pytest.raises(EstimationError, match="valid: multinomial, residual, stratified, systematic"):
+    with pytest.raises(
+        EstimationError, match="valid: multinomial, residual, stratified, systematic"
+    ):
         resampling.get("bogus")
