@@ -8,6 +8,8 @@ defaults:
   - resampler: multinomial
   - extractor: max_weight
   - start: unknown
+  - likelihood: gaussian   # robust options: mixture, student_t (particle weights)
+  - recovery: respread     # none, respread, augmented (kidnapping); see README "Robustness"
   - _self_
 
 # Number of particles (particle estimators only).

@@ -44,9 +44,15 @@ class SimConfig:
     accel_sigma: tuple[float, float] = (1.3555, 1.0950)
     wander: float = 0.05
     corner_time: float = 2.0
-    #: Optional kidnapping: at this step the robot is teleported by ``kidnap_offset``.
+    #: Optional kidnapping: at this step the robot is teleported by ``kidnap_offset`` (m); the
+    #: truth, lidar and GPS follow the teleported robot, the compass is unaffected.
     kidnap_step: int | None = None
     kidnap_offset: tuple[float, float] = (0.0, 0.0)
+    #: Probability per step that the lidar reports a wrong detection (an outlier) instead of
+    #: the pylon: the true reading displaced by a distance uniform in ``lidar_outlier_range``
+    #: (m) in a uniform direction. 0 (default) draws nothing, so other files stay bit for bit.
+    lidar_outlier: float = 0.0
+    lidar_outlier_range: tuple[float, float] = (1.0, 5.0)
 
     def __post_init__(self) -> None:
         if self.n_steps < 20:
@@ -58,6 +64,27 @@ class SimConfig:
                 raise DatasetError(f"simulator: {name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.lidar_miss < 1:
             raise DatasetError(f"simulator: lidar_miss must be in [0, 1), got {self.lidar_miss}")
+        if not self.side > 0:
+            raise DatasetError(f"simulator: side must be > 0 m, got {self.side}")
+        if self.kidnap_step is not None and not 1 <= self.kidnap_step < self.n_steps:
+            raise DatasetError(
+                f"simulator: kidnap_step must be in [1, {self.n_steps - 1}] or null, "
+                f"got {self.kidnap_step}"
+            )
+        if len(self.kidnap_offset) != 2 or not all(np.isfinite(self.kidnap_offset)):
+            raise DatasetError(
+                f"simulator: kidnap_offset must be [dx, dy], got {self.kidnap_offset}"
+            )
+        if not 0 <= self.lidar_outlier <= 1:
+            raise DatasetError(
+                f"simulator: lidar_outlier must be in [0, 1], got {self.lidar_outlier}"
+            )
+        lo, hi = self.lidar_outlier_range
+        if not 0 <= lo <= hi:
+            raise DatasetError(
+                f"simulator: lidar_outlier_range must be [min, max] with 0 <= min <= max, "
+                f"got {self.lidar_outlier_range}"
+            )
 
 
 def _side_speed(tau: FloatArray, duration: float, extra_stop: bool) -> FloatArray:
@@ -146,6 +173,13 @@ def simulate_table(cfg: SimConfig, seed: int) -> tuple[dict[str, FloatArray], Sc
     accel_fwd = np.gradient(speed, cfg.dt)
     accel = np.column_stack([accel_fwd, np.zeros(n)])
     accel += np.asarray(cfg.accel_sigma) * rng.standard_normal((n, 2))
+    if cfg.lidar_outlier > 0:
+        # Drawn last, from the same stream: every other column is as without outliers.
+        wrong = (rng.random(n) < cfg.lidar_outlier) & ~miss
+        dist = rng.uniform(*cfg.lidar_outlier_range, size=n)
+        angle_o = rng.uniform(-np.pi, np.pi, size=n)
+        shift = dist[:, None] * np.column_stack([np.cos(angle_o), np.sin(angle_o)])
+        lidar[wrong] += shift[wrong]
     data = {
         "t": t,
         "yaw": compass,

@@ -12,8 +12,10 @@ One step, for ``N`` particles ``(N, d)`` with normalised log-weights ``lw``:
    ``resample_threshold * N``.
 
 If every log-weight is ``-inf``/NaN (a measurement far from every particle) the filter does not
-divide by zero: the update is dropped, the weights stay as they were, and ``recovered`` is set
-on that step so the run counts it.
+divide by zero: without a ``recovery`` strategy the update is dropped and the weights stay as
+they were; with one (:mod:`estimators.recovery`) the particles are re-spread and re-weighted,
+and augmented MCL may inject random particles after a resampling. Either way ``recovered`` is
+set on that step so the run counts it.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
 from estimators.extraction import Extractor, max_weight
+from estimators.recovery import Recovery
 from estimators.resampling import Resampler, multinomial
 from estimators.weights import ess, normalize
 from models.base import MeasurementModel, MotionModel, StateSpace
@@ -46,6 +49,9 @@ class ParticleFilter:
         ``(particles, weights, state_space) -> estimate`` (:mod:`estimators.extraction`).
     resample_threshold : float or None
         ``None``: resample after every update. Otherwise resample when ``ESS < threshold * N``.
+    recovery : Recovery or None
+        What to do with a degenerate or lost belief (:mod:`estimators.recovery`); ``None``:
+        drop a degenerate update and keep the weights.
     """
 
     motion: MotionModel
@@ -54,6 +60,7 @@ class ParticleFilter:
     resampler: Resampler = multinomial
     extractor: Extractor = max_weight
     resample_threshold: float | None = None
+    recovery: Recovery | None = None
     _particles: FloatArray = field(init=False, repr=False)
     _log_weights: FloatArray = field(init=False, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -81,6 +88,8 @@ class ParticleFilter:
         self._particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         self._log_weights = np.full(n, -np.log(n))
         self._last_weights = np.full(n, 1.0 / n)
+        if self.recovery is not None:
+            self.recovery.reset()
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
         n = self.num_particles
@@ -99,6 +108,16 @@ class ParticleFilter:
             else:
                 recovered = True
                 w, _ = normalize(self._log_weights)
+                if self.recovery is not None:
+                    self._particles, self._log_weights, updated = self.recovery.degenerate(
+                        self._particles,
+                        w,
+                        measurement,
+                        self.measurement,
+                        self.state_space,
+                        self._rng,
+                    )
+                    w, _ = normalize(self._log_weights)
         else:
             w, _ = normalize(self._log_weights)
         self._last_weights = w
@@ -115,6 +134,11 @@ class ParticleFilter:
             self._particles = self._particles[ancestors]
             self._log_weights = np.full(n, -np.log(n))
             resampled = True
+        if self.recovery is not None and updated:
+            self._particles, injected = self.recovery.after_update(
+                self._particles, log_lik, resampled, estimate, self.state_space, self._rng
+            )
+            recovered = recovered or injected
         return StepOutput(
             mean=estimate,
             cov=cov,

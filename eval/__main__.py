@@ -40,4 +40,11 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    main()
+    from eval.overrides import cli_guard
+
+    cli_guard(sys.argv[1:])  # unknown group options and keys: one line, exit 2 (not Hydra's 1)
+    try:
+        main()
+    except KeyboardInterrupt:  # Ctrl-C outside the run itself (start-up, composition)
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)

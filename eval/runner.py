@@ -141,6 +141,7 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     """Run one configuration and write its outputs into ``out_dir``."""
     out = Path(out_dir)
     t_start = time.perf_counter()
+    wiring.validate_config(cfg)  # names, ranges, memory: before any work
     episode = wiring.build_dataset(cfg["dataset"])
     estimator = wiring.build_estimator(cfg, episode)
     prior = wiring.build_prior(cfg["start"], episode)

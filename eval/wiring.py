@@ -12,6 +12,8 @@ names and unknown keys raise :class:`ConfigError` listing what is valid, before 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,13 +28,23 @@ from datasets.types import Episode
 from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
 from estimators.particle_filter import ParticleFilter
+from estimators.recovery import Recovery, Region
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.measurement import SeedPylonMeasurement
 from models.motion import SeedMotion, seed_mean_speed
+from models.robust import RobustMeasurement
 
 #: Particle counts above this need more memory than a laptop has for the state arrays.
 MAX_PARTICLES = 50_000_000
+#: Memory model of a PF step (see :func:`particle_memory_bytes`): float64 working copies of the
+#: ``(N, d)`` particles (predicted, resampled, residuals for the covariance, motion temporaries)
+#: and of ``(N,)`` vectors (log-weights, weights, likelihoods, cumulative sum, uniforms,
+#: ancestors, speeds, noise).
+STATE_COPIES = 6
+VECTOR_COPIES = 8
+#: Refuse a run whose estimate exceeds this fraction of the available memory.
+MEMORY_FRACTION = 0.8
 
 
 class ConfigError(EstimationError):
@@ -55,6 +67,47 @@ def construct(cls: type, params: dict[str, Any], section: str, **derived: Any) -
         raise ConfigError(f"{section}: {exc}") from None
 
 
+def available_memory_bytes() -> int | None:
+    """Memory available to a new process (``MemAvailable`` on Linux), or ``None`` if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def particle_memory_bytes(n: int, d: int, n_snapshots: int = 0) -> int:
+    """Estimated peak bytes of an ``n``-particle PF over a ``d``-dimensional state.
+
+    ``STATE_COPIES`` float64 copies of the ``(n, d)`` particles and ``VECTOR_COPIES`` of
+    ``(n,)`` vectors during a step, plus ``n_snapshots`` saved clouds (particles and weights).
+    """
+    return 8 * n * (STATE_COPIES * d + VECTOR_COPIES) + 8 * n_snapshots * n * (d + 1)
+
+
+def check_particle_memory(n: int, d: int, n_snapshots: int = 0) -> None:
+    """Raise :class:`ConfigError` if ``n`` particles would not fit in the available memory."""
+    avail = available_memory_bytes()
+    if avail is None:
+        return
+    need = particle_memory_bytes(n, d, n_snapshots)
+    if need > MEMORY_FRACTION * avail:
+        per = particle_memory_bytes(1, d, n_snapshots)
+        most = int(MEMORY_FRACTION * avail // per)
+        snaps = f" and {n_snapshots} saved snapshots (output.snapshot_every)" if n_snapshots else ""
+        raise ConfigError(
+            f"particles={n:,} needs about {need / 1e9:.1f} GB (state dim {d}{snaps}), more than "
+            f"{MEMORY_FRACTION:.0%} of the {avail / 1e9:.1f} GB available; use at most about "
+            f"{most:,} particles here"
+        )
+
+
 def _pop_name(params: dict[str, Any], section: str) -> tuple[str, dict[str, Any]]:
     p = dict(params)
     name = p.pop("name", None)
@@ -73,11 +126,18 @@ def _choose(registry: dict[str, Any], name: str, section: str) -> Any:
 
 
 def _dataset_csv(params: dict[str, Any]) -> Episode:
-    unknown = sorted(set(params) - {"path"})
+    unknown = sorted(set(params) - {"path", "max_gap"})
     if unknown:
-        raise ConfigError(f"dataset: unknown key(s) {unknown}; valid: ['path']")
+        raise ConfigError(f"dataset: unknown key(s) {unknown}; valid: ['max_gap', 'path']")
     path = params.get("path")
-    return load_csv(Path(path) if path else DEFAULT_DATASET)
+    max_gap = params.get("max_gap")
+    if max_gap is not None and (
+        not isinstance(max_gap, int | float) or isinstance(max_gap, bool) or not max_gap > 0
+    ):
+        raise ConfigError(
+            f"dataset.max_gap must be a number of seconds > 0 or null, got {max_gap!r}"
+        )
+    return load_csv(Path(path) if path else DEFAULT_DATASET, max_gap=max_gap)
 
 
 def _dataset_sim(params: dict[str, Any]) -> Episode:
@@ -85,7 +145,7 @@ def _dataset_sim(params: dict[str, Any]) -> Episode:
     seed = p.pop("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool):
         raise ConfigError(f"dataset.seed must be an integer, got {seed!r}")
-    for key in ("accel_sigma", "kidnap_offset"):
+    for key in ("accel_sigma", "kidnap_offset", "lidar_outlier_range"):
         if key in p and p[key] is not None:
             p[key] = tuple(p[key])
     return simulate_episode(construct(SimConfig, p, "dataset (sim)"), seed=seed)
@@ -131,6 +191,149 @@ MEASUREMENTS: dict[str, Callable[[dict[str, Any], Episode, MotionModel], Measure
 }
 
 
+# -- robust likelihoods and recovery ----------------------------------------------------------
+
+#: ``likelihood`` group: ``gaussian`` keeps the measurement model's own likelihood; the others
+#: wrap it in :class:`~models.robust.RobustMeasurement` of that kind.
+LIKELIHOODS = ("gaussian", "mixture", "student_t")
+#: ``recovery`` group (:mod:`estimators.recovery`): ``none`` drops a degenerate update;
+#: ``respread`` re-spreads the particles when every weight vanishes; ``augmented`` adds
+#: augmented-MCL injection of random particles when the likelihood drops (kidnapping).
+RECOVERIES: dict[str, dict[str, Any]] = {
+    "none": {},
+    "respread": {"on_degenerate": "respread", "inject": False},
+    "augmented": {"on_degenerate": "respread", "uniform_fraction": 1.0, "inject": True},
+}
+
+
+def build_likelihood(params: dict[str, Any] | None, measurement: MeasurementModel) -> Any:
+    """The measurement model with the configured likelihood (``None``: unchanged)."""
+    if params is None:
+        return measurement
+    name, p = _pop_name(params, "likelihood")
+    _choose(dict.fromkeys(LIKELIHOODS), name, "likelihood")
+    if name == "gaussian":
+        if p:
+            raise ConfigError(f"likelihood (gaussian): unknown key(s) {sorted(p)}; valid: []")
+        return measurement
+    fields = {"mixture": {"outlier_prob", "outlier_radius"}, "student_t": {"dof"}}[name]
+    unknown = sorted(set(p) - fields)
+    if unknown:
+        raise ConfigError(f"likelihood ({name}): unknown key(s) {unknown}; valid: {sorted(fields)}")
+    return construct(RobustMeasurement, p, f"likelihood ({name})", base=measurement, kind=name)
+
+
+def build_recovery(params: dict[str, Any] | None, region_points: Any) -> Recovery | None:
+    """The configured recovery strategy over the bounding box of ``region_points`` plus
+    ``margin`` (``None`` params or ``recovery=none``: no strategy)."""
+    if params is None:
+        return None
+    name, p = _pop_name(params, "recovery")
+    fixed = _choose(RECOVERIES, name, "recovery")
+    if name == "none":
+        if p:
+            raise ConfigError(f"recovery (none): unknown key(s) {sorted(p)}; valid: []")
+        return None
+    margin = p.pop("margin", 1.0)
+    if not _is_number(margin) or margin < 0:
+        raise ConfigError(f"recovery.margin must be a number >= 0 (m), got {margin!r}")
+    fixed_keys = sorted(set(p) & set(fixed))
+    if fixed_keys:
+        raise ConfigError(f"recovery ({name}): {fixed_keys} fixed by the option; choose another")
+    if "spread" in p:
+        spread = p["spread"]
+        if not isinstance(spread, list | tuple) or not all(_is_number(v) for v in spread):
+            raise ConfigError(f"recovery.spread must be [sx, sy, syaw] (m, m, rad), got {spread!r}")
+        p["spread"] = tuple(spread)
+    region = Region.around(region_points, float(margin))
+    return construct(Recovery, {**p, **fixed}, f"recovery ({name})", region=region)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+# -- validation before any work ---------------------------------------------------------------
+
+
+def _group_name(cfg: dict[str, Any], group: str, registry: Any, required: bool = True) -> None:
+    params = cfg.get(group)
+    if params is None and not required:
+        return
+    if not isinstance(params, dict):
+        raise ConfigError(f"{group}: expected a config group, got {params!r}")
+    name, _ = _pop_name(params, group)
+    _choose(registry, name, group)
+
+
+def _check_sigmas(params: Any, section: str) -> None:
+    """Every ``sigma*`` key of a group is a standard deviation: a finite number >= 0."""
+    if not isinstance(params, dict):
+        return
+    for key, value in params.items():
+        if not str(key).startswith("sigma") or value is None:
+            continue
+        values = value if isinstance(value, list | tuple) else [value]
+        if not values or not all(_is_number(v) and v >= 0 for v in values):
+            raise ConfigError(
+                f"{section}.{key} must be a standard deviation (a finite number >= 0), "
+                f"got {value!r}"
+            )
+
+
+def validate_config(cfg: dict[str, Any]) -> None:
+    """Check names, ranges and the particle memory of a resolved config before any work.
+
+    Raises :class:`ConfigError` (one line, naming the key and the valid choices or range).
+    What needs the data (eq. 2's mean speed, the landmark, the state dimension of other
+    models) is checked again when the parts are built.
+    """
+    _group_name(cfg, "dataset", DATASETS)
+    _group_name(cfg, "estimator", ESTIMATORS)
+    _group_name(cfg, "motion", MOTIONS)
+    _group_name(cfg, "measurement", MEASUREMENTS)
+    _group_name(cfg, "resampler", resampling.RESAMPLERS)
+    _group_name(cfg, "extractor", extraction.EXTRACTORS)
+    _group_name(cfg, "likelihood", dict.fromkeys(LIKELIHOODS), required=False)
+    _group_name(cfg, "recovery", RECOVERIES, required=False)
+    for group in ("motion", "measurement", "dataset"):
+        _check_sigmas(cfg.get(group), group)
+    particles = _check_particles(cfg.get("particles"))
+    threshold = cfg.get("resample_threshold")
+    if threshold is not None and not (_is_number(threshold) and 0 < threshold <= 1):
+        raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
+    seed = cfg.get("seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    start = cfg.get("start")
+    kind = start.get("kind") if isinstance(start, dict) else None
+    if kind not in ("known", "unknown"):
+        raise ConfigError(f"start: kind must be 'known' or 'unknown', got {kind!r}")
+    if cfg.get("likelihood") is not None:
+        dummy: Any = SeedPylonMeasurement()  # only the likelihood's own parameters are checked
+        build_likelihood(cfg["likelihood"], dummy)
+    if cfg.get("recovery") is not None:
+        build_recovery(cfg["recovery"], [[0.0, 0.0], [1.0, 1.0]])
+    output = cfg.get("output") or {}
+    every = output.get("snapshot_every", 50)
+    if not isinstance(every, int) or isinstance(every, bool) or every < 0:
+        raise ConfigError(f"output.snapshot_every must be an integer >= 0, got {every!r}")
+    if cfg["estimator"].get("name") in PARTICLE_ESTIMATORS:
+        check_particle_memory(particles, 3)  # the pose is the smallest state
+
+
+def _check_particles(particles: Any) -> int:
+    if (
+        not isinstance(particles, int)
+        or isinstance(particles, bool)
+        or not 1 <= particles <= MAX_PARTICLES
+    ):
+        raise ConfigError(
+            f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {particles!r}"
+        )
+    return particles
+
+
 # -- estimators -------------------------------------------------------------------------------
 
 
@@ -145,6 +348,7 @@ class Parts:
     extractor: str
     resample_threshold: float | None
     options: dict[str, Any]
+    recovery: Recovery | None = None
 
 
 def _estimator_pf(parts: Parts) -> Estimator:
@@ -164,6 +368,7 @@ def _estimator_pf(parts: Parts) -> Estimator:
             resampler=resampler,
             extractor=extractor,
             resample_threshold=parts.resample_threshold,
+            recovery=parts.recovery,
         )
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
@@ -211,15 +416,8 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
     motion = _choose(MOTIONS, motion_name, "motion")(motion_params, episode)
     meas_name, meas_params = _pop_name(cfg["measurement"], "measurement")
     measurement = _choose(MEASUREMENTS, meas_name, "measurement")(meas_params, episode, motion)
-    particles = cfg.get("particles")
-    if (
-        not isinstance(particles, int)
-        or isinstance(particles, bool)
-        or not 1 <= particles <= MAX_PARTICLES
-    ):
-        raise ConfigError(
-            f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {particles!r}"
-        )
+    measurement = build_likelihood(cfg.get("likelihood"), measurement)
+    particles = _check_particles(cfg.get("particles"))
     threshold = cfg.get("resample_threshold")
     if threshold is not None and not (isinstance(threshold, int | float) and 0 < threshold <= 1):
         raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
@@ -231,6 +429,15 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
         raise ConfigError(f"extractor: unknown key(s) {sorted(ext_opts)}")
     _choose(resampling.RESAMPLERS, res_name, "resampler")
     _choose(extraction.EXTRACTORS, ext_name, "extractor")
+    recovery = None
+    if est_name in PARTICLE_ESTIMATORS:
+        every = int((cfg.get("output") or {}).get("snapshot_every", 50))
+        n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
+        check_particle_memory(particles, motion.state_space.dim, n_snapshots)
+        sc = episode.scenario
+        recovery = build_recovery(
+            cfg.get("recovery"), np.concatenate([sc.expected_path, sc.landmarks])
+        )
     parts = Parts(
         motion=motion,
         measurement=measurement,
@@ -239,5 +446,6 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
         extractor=ext_name,
         resample_threshold=None if threshold is None else float(threshold),
         options=est_opts,
+        recovery=recovery,
     )
     return builder(parts)

@@ -2,3 +2,5 @@
 # (datasets/data/sim_default.csv, made by `python -m datasets.make_default`).
 name: csv
 path: null
+# Longest accepted step between two time stamps (s); null = 10 x the median step.
+max_gap: null

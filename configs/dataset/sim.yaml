@@ -9,3 +9,10 @@ lidar_sigma: 0.0075
 lidar_miss: 0.03
 gps_sigma: 0.3
 gps_offset: 1.0
+# Robustness scenarios (null / 0: off). Kidnapping: at kidnap_step the robot is teleported by
+# kidnap_offset (m). Outliers: with probability lidar_outlier per step the lidar reports a wrong
+# detection displaced by a distance uniform in lidar_outlier_range (m).
+kidnap_step: null
+kidnap_offset: [0.0, 0.0]
+lidar_outlier: 0.0
+lidar_outlier_range: [1.0, 5.0]

@@ -1,0 +1,2 @@
+# The measurement model's own (Gaussian) likelihood.
+name: gaussian

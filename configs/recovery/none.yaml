@@ -1,0 +1,3 @@
+# No recovery: an update where every particle's weight vanishes (-inf/NaN) is dropped and the
+# old weights are kept (the step is still counted in `recovered`/`recoveries`).
+name: none

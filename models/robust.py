@@ -1,0 +1,130 @@
+"""Robust likelihoods: any measurement model, with heavy tails for outliers.
+
+Recommended import: ``from models.robust import RobustMeasurement``.
+
+A lidar sometimes reports a wrong detection metres away from the pylon. Under a Gaussian
+likelihood such a row is so improbable for every particle that the whole weight goes to the
+few particles nearest to the wrong reading, and the belief is dragged off (or, for a
+likelihood that reaches ``-inf``, degenerates). :class:`RobustMeasurement` wraps any
+:class:`~models.base.MeasurementModel` and replaces its per-row likelihood with
+
+* ``kind="mixture"``: ``p(z | x) = (1 - eps) p_base(z | x) + eps u``, the Gaussian mixed with a
+  uniform density ``u`` of wrong detections over a ball of radius ``outlier_radius`` in the
+  measurement space (``u = 1 / (pi R^2)`` for the seed's 2-D offsets); this is the
+  ``p_rand`` term of the beam model (Thrun et al., *Probabilistic Robotics*, Sec. 6.3);
+* ``kind="student_t"``: a multivariate Student-t with ``dof`` degrees of freedom and the base
+  model's noise covariance as scale matrix.
+
+Both are computed on the log scale. Everything else (``observed``, ``predict``, ``jacobian``,
+``noise_cov``, ``residual``) is the base model's, so the EKF and UKF built on the same object
+are unchanged: the robust likelihood only changes particle weights.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from models.base import FloatArray, MeasurementModel
+from models.errors import ModelError
+
+
+def ball_volume(dim: int, radius: float) -> float:
+    """Volume of a ``dim``-dimensional ball of ``radius`` (``pi r^2`` for ``dim = 2``)."""
+    return float(math.pi ** (dim / 2) * radius**dim / math.gamma(dim / 2 + 1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobustMeasurement:
+    """A measurement model with a robust (heavy-tailed) likelihood; see the module docstring.
+
+    Parameters
+    ----------
+    base : MeasurementModel
+        The model whose geometry and Gaussian noise are kept.
+    kind : "mixture" or "student_t"
+    outlier_prob : float
+        Mixture weight ``eps`` of the uniform outlier density, in (0, 1).
+    outlier_radius : float
+        Radius (measurement units, m for the seed) of the ball over which wrong detections are
+        uniform.
+    dof : float
+        Degrees of freedom of the Student-t (> 0; smaller is heavier-tailed).
+    """
+
+    base: MeasurementModel
+    kind: Literal["mixture", "student_t"] = "mixture"
+    outlier_prob: float = 0.05
+    outlier_radius: float = 10.0
+    dof: float = 3.0
+    dim: int = field(init=False)
+    angle_indices: tuple[int, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dim", int(self.base.dim))
+        object.__setattr__(self, "angle_indices", tuple(self.base.angle_indices))
+        if self.kind not in ("mixture", "student_t"):
+            raise ModelError(f"likelihood kind must be 'mixture' or 'student_t', got {self.kind!r}")
+        if not 0 < self.outlier_prob < 1:
+            raise ModelError(f"likelihood.outlier_prob must be in (0, 1), got {self.outlier_prob}")
+        if not (np.isfinite(self.outlier_radius) and self.outlier_radius > 0):
+            raise ModelError(f"likelihood.outlier_radius must be > 0, got {self.outlier_radius}")
+        if not (np.isfinite(self.dof) and self.dof > 0):
+            raise ModelError(f"likelihood.dof must be > 0, got {self.dof}")
+
+    # -- the base model's geometry ------------------------------------------------------------
+
+    def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
+        return self.base.observed(row, states)
+
+    def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
+        return self.base.predict(states, row)
+
+    def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
+        return self.base.jacobian(state, row)
+
+    def noise_cov(self, row: FloatArray) -> FloatArray:
+        return self.base.noise_cov(row)
+
+    def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        return self.base.residual(a, b)
+
+    # -- the robust likelihood ----------------------------------------------------------------
+
+    @property
+    def log_outlier_density(self) -> float:
+        """``log u``: the uniform density of a wrong detection."""
+        return -math.log(ball_volume(self.dim, self.outlier_radius))
+
+    def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
+        states = np.asarray(states, dtype=np.float64)
+        total = np.zeros(states.shape[0])
+        for row in np.atleast_2d(np.asarray(rows, dtype=np.float64)):
+            if self.kind == "mixture":
+                ll = self.base.log_likelihood(row[None, :], states)
+                ll = np.where(np.isnan(ll), -np.inf, ll)
+                total += np.logaddexp(
+                    math.log1p(-self.outlier_prob) + ll,
+                    math.log(self.outlier_prob) + self.log_outlier_density,
+                )
+            else:
+                total += self._student_t(row, states)
+        return total
+
+    def _student_t(self, row: FloatArray, states: FloatArray) -> FloatArray:
+        m, nu = self.dim, self.dof
+        r = self.residual(self.observed(row, states), self.predict(states, row))
+        chol = np.linalg.cholesky(self.noise_cov(row))
+        sol = np.linalg.solve(chol, r.T)
+        d2 = np.sum(sol * sol, axis=0)
+        log_det = 2.0 * float(np.sum(np.log(np.diag(chol))))
+        const = (
+            math.lgamma((nu + m) / 2)
+            - math.lgamma(nu / 2)
+            - 0.5 * m * math.log(nu * math.pi)
+            - 0.5 * log_det
+        )
+        return np.asarray(const - 0.5 * (nu + m) * np.log1p(d2 / nu))
