@@ -150,12 +150,25 @@ def _parse_cell(path: Path, line: int, column: str, cell: str) -> float:
     return value
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _records(p: Path, text: str) -> list[tuple[int, list[str]]]:
     """``(line number, fields)`` of every CSV record, trailing blank lines dropped."""
     reader = csv.reader(io.StringIO(text))
     out: list[tuple[int, list[str]]] = []
     try:
         for row in reader:
+            start = out[-1][0] + 1 if out else 1
+            if any("\n" in cell or "\r" in cell for cell in row):
+                raise _fail(
+                    p, f"line {start}: a quoted field runs over several lines (unclosed quote?)"
+                )
             out.append((reader.line_num, row))
     except csv.Error as exc:
         raise _fail(p, f"line {reader.line_num + 1}: not valid CSV ({exc})") from None
@@ -181,6 +194,12 @@ def read_table(
         raise _fail(p, "empty file (expected a header row and data rows)")
     header_line, raw_header = records[0]
     header = [h.strip() for h in raw_header]
+    if header and all(_is_number(h) or not h for h in header):
+        raise _fail(
+            p,
+            f"line {header_line}: no header row (the first line is numbers); missing column(s) "
+            f"{', '.join(REQUIRED_COLUMNS)}",
+        )
     seen: set[str] = set()
     for name in header:
         if name in seen and name:

@@ -14,13 +14,18 @@ flag, summed into ``recoveries`` in ``metrics.json``):
   particles are then weighted with this step's measurement (if that is still degenerate, they
   keep uniform weights and the update is dropped).
 * **A lost filter** (a kidnapped robot): the measurements stay finite but become much less
-  likely than they used to be. ``inject=True`` is *augmented MCL* (Thrun, Burgard & Fox,
-  *Probabilistic Robotics*, Table 8.3): short- and long-term averages of the measurement
-  likelihood, ``w_fast`` and ``w_slow`` (rates ``alpha_fast >> alpha_slow``), and after each
-  resampling every particle is replaced by a random pose from the region with probability
-  ``max(0, 1 - w_fast / w_slow)``. As in ROS ``amcl``, both averages restart after an injection
-  so one bad stretch does not keep the filter injecting forever. The averages are kept on the
-  log scale (the likelihoods of a 7.5 mm lidar underflow as raw numbers).
+  likely than they used to be. ``inject=True`` is a log-scale variant of *augmented MCL*
+  (Thrun, Burgard & Fox, *Probabilistic Robotics*, Table 8.3): a short- and a long-term
+  exponential average of the update's predictive log-likelihood, ``ll_fast`` and ``ll_slow``
+  (rates ``alpha_fast > alpha_slow``); while ``ll_slow - ll_fast > min_drop`` (nats), after
+  each resampling every particle is replaced by a random pose from the region with probability
+  ``inject_fraction``. Table 8.3 averages raw likelihoods and injects with probability
+  ``1 - w_fast / w_slow``; with the seed's sharp lidar likelihood the raw averages are
+  dominated by the best steps, and that rule injected on most steps of a normal run (pre-kidnap
+  ATE RMSE 0.6-1.5 m instead of 0.15-0.25 m, 300-1000 particles, 6 seeds), while restarting
+  the averages after each injection (ROS ``amcl``) stopped injecting before the robot was
+  found. On the log scale a normal run's drop stays below about 10 nats (27 at worst for 100
+  particles from an unknown start) and a 2.5 m kidnap drops it by about 200.
 
 Random poses over the region: positions uniform over the box; yaw the current estimate's plus
 ``N(0, spread[2]^2)`` (the compass makes the yaw the best-known part of the pose; this mirrors
@@ -81,8 +86,12 @@ class Recovery:
     inject : bool
         Augmented MCL injection of random particles when the likelihood drops.
     alpha_slow, alpha_fast : float
-        Rates of the long- and short-term likelihood averages, ``0 < alpha_slow < alpha_fast
-        <= 1``.
+        Rates of the long- and short-term log-likelihood averages,
+        ``0 < alpha_slow < alpha_fast <= 1``.
+    min_drop : float
+        Drop ``ll_slow - ll_fast`` (nats) above which particles are injected (> 0).
+    inject_fraction : float
+        Probability that a particle is replaced at a resampling while the drop lasts, (0, 1].
     """
 
     region: Region
@@ -90,10 +99,12 @@ class Recovery:
     spread: tuple[float, float, float] = (0.5, 0.5, 0.1)
     uniform_fraction: float = 0.1
     inject: bool = False
-    alpha_slow: float = 0.001
+    alpha_slow: float = 0.01
     alpha_fast: float = 0.1
-    _log_w_slow: float = field(init=False, default=float("nan"), repr=False)
-    _log_w_fast: float = field(init=False, default=float("nan"), repr=False)
+    min_drop: float = 20.0
+    inject_fraction: float = 0.1
+    _ll_slow: float = field(init=False, default=float("nan"), repr=False)
+    _ll_fast: float = field(init=False, default=float("nan"), repr=False)
 
     def __post_init__(self) -> None:
         if self.on_degenerate not in ("keep", "respread"):
@@ -113,17 +124,22 @@ class Recovery:
                 "recovery: need 0 < alpha_slow < alpha_fast <= 1, got "
                 f"alpha_slow={self.alpha_slow}, alpha_fast={self.alpha_fast}"
             )
+        if not (np.isfinite(self.min_drop) and self.min_drop > 0):
+            raise EstimationError(f"recovery.min_drop must be > 0 nats, got {self.min_drop}")
+        if not 0 < self.inject_fraction <= 1:
+            raise EstimationError(
+                f"recovery.inject_fraction must be in (0, 1], got {self.inject_fraction}"
+            )
 
     def reset(self) -> None:
         """Forget the likelihood averages (called by the PF's ``reset``)."""
-        self._log_w_slow = self._log_w_fast = float("nan")
+        self._ll_slow = self._ll_fast = float("nan")
 
     @property
-    def inject_probability(self) -> float:
-        """``max(0, 1 - w_fast / w_slow)``; 0 before the first update."""
-        if not (np.isfinite(self._log_w_slow) and np.isfinite(self._log_w_fast)):
-            return 0.0
-        return float(max(0.0, -np.expm1(self._log_w_fast - self._log_w_slow)))
+    def drop(self) -> float:
+        """``ll_slow - ll_fast`` (nats): how much less likely recent measurements are; NaN
+        before the first update."""
+        return self._ll_slow - self._ll_fast
 
     def random_states(
         self,
@@ -193,26 +209,16 @@ class Recovery:
         if not self.inject or not np.isfinite(log_likelihood):
             return particles, False
         ll = float(log_likelihood)
-        if np.isfinite(self._log_w_slow):
-            self._log_w_slow = float(
-                np.logaddexp(
-                    np.log1p(-self.alpha_slow) + self._log_w_slow, np.log(self.alpha_slow) + ll
-                )
-            )
-            self._log_w_fast = float(
-                np.logaddexp(
-                    np.log1p(-self.alpha_fast) + self._log_w_fast, np.log(self.alpha_fast) + ll
-                )
-            )
+        if np.isfinite(self._ll_slow):
+            self._ll_slow += self.alpha_slow * (ll - self._ll_slow)
+            self._ll_fast += self.alpha_fast * (ll - self._ll_fast)
         else:
-            self._log_w_slow = self._log_w_fast = ll
-        p = self.inject_probability
-        if not resampled or p <= 0:
+            self._ll_slow = self._ll_fast = ll
+        if not resampled or not self.drop > self.min_drop:
             return particles, False
-        replace = rng.random(len(particles)) < p
+        replace = rng.random(len(particles)) < self.inject_fraction
         if not replace.any():
             return particles, False
         out = particles.copy()
         out[replace] = self.random_states(int(replace.sum()), particles, estimate, state_space, rng)
-        self.reset()  # as ROS amcl: restart both averages after an injection
         return out, True
