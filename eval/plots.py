@@ -40,6 +40,28 @@ def covariance_ellipse(
     )
 
 
+def ellipse_scale(covs: list[np.ndarray], extent: float) -> float:
+    """A round magnification (1, 2, 5, 10, 20, ...) making the median 2σ ellipse readable.
+
+    A Kalman filter with a 7.5 mm lidar is confident to a few centimetres: its true-size
+    ellipses vanish on a 10 m map. The plot then magnifies every ellipse by the same factor and
+    says so in the legend; factor 1 when the median semi-major axis is already >= 1.5% of the
+    map's extent.
+    """
+    if not covs or not extent > 0:
+        return 1.0
+    axes = [2.0 * float(np.sqrt(max(np.linalg.eigvalsh(c)[-1], 0.0))) for c in covs]
+    median = float(np.median(axes))
+    target = 0.015 * extent
+    if not np.isfinite(median) or median <= 0 or median >= target:
+        return 1.0
+    for decade in 10.0 ** np.arange(0, 7):
+        for mult in (1.0, 2.0, 5.0):
+            if median * mult * decade >= target:
+                return float(mult * decade)
+    return 1.0
+
+
 def plot_trajectory(result: RunResult, path: Path) -> None:
     """Expected path, GPS, truth (if any), estimate, and the belief every N steps."""
     a = result.arrays
@@ -58,15 +80,18 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
             label="particles (every 50 steps)" if i == 0 else None,
         )
     cov_keys = sorted(k for k in a if k.startswith("snap_cov_"))
-    for i, key in enumerate(cov_keys):
+    covs = [np.asarray(a[k][:2, :2], dtype=np.float64) for k in cov_keys]
+    scale = ellipse_scale(covs, float(np.ptp(a["expected_path"], axis=0).max()))
+    for i, (key, cov) in enumerate(zip(cov_keys, covs, strict=True)):
         step = key.removeprefix("snap_cov_")
+        label = "2σ covariance" + (f" ×{scale:g}" if scale != 1 else "") + " (every 50 steps)"
         ell = covariance_ellipse(
             a[f"snap_mean_{step}"][:2],
-            a[key][:2, :2],
+            cov * scale**2,
             fill=False,
             color="tab:purple",
             lw=1,
-            label="2σ covariance (every 50 steps)" if i == 0 else None,
+            label=label if i == 0 else None,
         )
         ax.add_patch(ell)
     path_xy = a["expected_path"]

@@ -25,7 +25,9 @@ from datasets.simulate import SimConfig, simulate_episode
 from datasets.types import Episode
 from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
+from estimators.ekf import EKF
 from estimators.particle_filter import ParticleFilter
+from estimators.ukf import UKF
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.measurement import SeedPylonMeasurement
@@ -169,7 +171,27 @@ def _estimator_pf(parts: Parts) -> Estimator:
         raise ConfigError(str(exc)) from None
 
 
-ESTIMATORS: dict[str, Callable[[Parts], Estimator]] = {"pf": _estimator_pf}
+def _estimator_ekf(parts: Parts) -> Estimator:
+    if parts.options:
+        raise ConfigError(f"estimator (ekf): unknown key(s) {sorted(parts.options)}")
+    return EKF(motion=parts.motion, measurement=parts.measurement)
+
+
+def _estimator_ukf(parts: Parts) -> Estimator:
+    return construct(
+        UKF,
+        parts.options,
+        "estimator (ukf)",
+        motion=parts.motion,
+        measurement=parts.measurement,
+    )
+
+
+ESTIMATORS: dict[str, Callable[[Parts], Estimator]] = {
+    "pf": _estimator_pf,
+    "ekf": _estimator_ekf,
+    "ukf": _estimator_ukf,
+}
 #: Estimators that use particles (the others ignore ``particles``, resampler and extractor).
 PARTICLE_ESTIMATORS = {"pf"}
 

@@ -1,0 +1,4 @@
+# The extended Kalman filter (estimators/ekf.py, on filterpy's ExtendedKalmanFilter), driven by
+# the same `motion` and `measurement` models as the PF (their mean, Jacobians and noise).
+# `particles`, `resampler`, `extractor` and `resample_threshold` do not apply.
+name: ekf

@@ -1,0 +1,82 @@
+"""Helpers shared by the Gaussian filters (EKF, UKF): priors, log-densities, angle handling.
+
+Recommended import: ``from estimators import gaussian``.
+
+Nothing here knows filterpy: these are the small pieces both Kalman filters need so that they
+treat a state space's angles, a measurement model's angles and the prior the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from estimators.base import FloatArray, Prior
+from models.base import LOG_2PI, MeasurementModel, StateSpace
+from models.errors import EstimationError
+from models.frames import wrap_angle
+
+
+class FilterDivergence(EstimationError):
+    """A Gaussian filter's covariance stopped being a covariance (not finite, not PD)."""
+
+
+def lift_prior(prior: Prior, state_space: StateSpace) -> tuple[FloatArray, FloatArray]:
+    """The prior's pose Gaussian lifted to the full state: ``(d,)`` mean and ``(d, d)`` cov.
+
+    The non-pose dimensions get mean 0 and variance ``state_space.extra_var``.
+    """
+    mean, cov = prior.mean_cov()
+    x = state_space.lift_poses(mean[None, :])[0]
+    p = state_space.lift_cov(cov)
+    return wrap_state(state_space, x), p
+
+
+def wrap_state(state_space: StateSpace, x: FloatArray) -> FloatArray:
+    """``x`` with its angle dimensions wrapped to ``[-pi, pi)`` (a copy)."""
+    out = np.array(x, dtype=np.float64)
+    if state_space.angle_indices:
+        idx = list(state_space.angle_indices)
+        out[..., idx] = wrap_angle(out[..., idx])
+    return out
+
+
+def symmetrize(p: FloatArray) -> FloatArray:
+    """``(P + P^T) / 2``: keeps round-off from making a covariance asymmetric."""
+    return np.asarray(0.5 * (p + p.T))
+
+
+def gaussian_log_pdf(residual: FloatArray, cov: FloatArray) -> float:
+    """``log N(residual; 0, cov)`` through a Cholesky factor (NaN if ``cov`` is not PD)."""
+    r = np.asarray(residual, dtype=np.float64).reshape(-1)
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return float("nan")
+    sol = np.linalg.solve(chol, r)
+    log_det = 2.0 * float(np.sum(np.log(np.diag(chol))))
+    return float(-0.5 * (sol @ sol + log_det + r.size * LOG_2PI))
+
+
+def measurement_mean(
+    measurement: MeasurementModel,
+) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """A weighted mean in the measurement space (circular for its angle components)."""
+    angles = tuple(measurement.angle_indices)
+
+    def mean(points: FloatArray, weights: FloatArray) -> FloatArray:
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        w = np.asarray(weights, dtype=np.float64)
+        out = np.asarray(w @ pts, dtype=np.float64)
+        for i in angles:
+            out[i] = np.arctan2(w @ np.sin(pts[:, i]), w @ np.cos(pts[:, i]))
+        return out
+
+    return mean
+
+
+def check_covariance(p: FloatArray, what: str) -> None:
+    """Raise :class:`FilterDivergence` if ``p`` has a non-finite entry."""
+    if not np.all(np.isfinite(p)):
+        raise FilterDivergence(f"{what}: the covariance is no longer finite (the filter diverged)")
