@@ -9,6 +9,9 @@ defaults:
   - extractor: max_weight
   - start: unknown
   - _self_
+  # Named presets that bundle the settings of a published result (configs/experiment/):
+  # `experiment=lab4_report`, `experiment=lab3_ekf`, `experiment=speed_lidar`.
+  - experiment: null
 
 # Number of particles (particle estimators only).
 particles: 1000

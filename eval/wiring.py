@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +30,8 @@ from estimators.particle_filter import ParticleFilter
 from estimators.ukf import UKF
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
-from models.measurement import SeedPylonMeasurement
-from models.motion import SeedMotion, seed_mean_speed
+from models.measurement import LidarFrameMeasurement, SeedPylonMeasurement
+from models.motion import ImuAccelMotion, SeedMotion, SpeedStateMotion, seed_mean_speed
 
 #: Particle counts above this need more memory than a laptop has for the state arrays.
 MAX_PARTICLES = 50_000_000
@@ -116,20 +116,60 @@ def _motion_seed(params: dict[str, Any], episode: Episode) -> MotionModel:
     return construct(SeedMotion, p, "motion (seed)")
 
 
-def _measurement_seed(
-    params: dict[str, Any], episode: Episode, motion: MotionModel
-) -> MeasurementModel:
+def _motion_speed_state(params: dict[str, Any], episode: Episode) -> MotionModel:
+    return construct(SpeedStateMotion, dict(params), "motion (speed_state)")
+
+
+def _motion_imu_accel(params: dict[str, Any], episode: Episode) -> MotionModel:
+    p = dict(params)
+    if p.get("accel_var") is not None:
+        if not isinstance(p["accel_var"], list | tuple) or len(p["accel_var"]) != 2:
+            raise ConfigError(
+                f"motion (imu_accel): accel_var must be [var_x, var_y], got {p['accel_var']!r}"
+            )
+        p["accel_var"] = tuple(float(v) for v in p["accel_var"])
+    return construct(ImuAccelMotion, p, "motion (imu_accel)")
+
+
+def _landmark_params(params: dict[str, Any], episode: Episode) -> dict[str, Any]:
     p = dict(params)
     if p.get("landmark") is None:
         p["landmark"] = tuple(float(v) for v in episode.scenario.landmarks[0])
     else:
         p["landmark"] = tuple(p["landmark"])
-    return construct(SeedPylonMeasurement, p, "measurement (seed)", state_space=motion.state_space)
+    return p
 
 
-MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {"seed": _motion_seed}
+def _measurement_seed(
+    params: dict[str, Any], episode: Episode, motion: MotionModel
+) -> MeasurementModel:
+    return construct(
+        SeedPylonMeasurement,
+        _landmark_params(params, episode),
+        "measurement (seed)",
+        state_space=motion.state_space,
+    )
+
+
+def _measurement_lidar_frame(
+    params: dict[str, Any], episode: Episode, motion: MotionModel
+) -> MeasurementModel:
+    return construct(
+        LidarFrameMeasurement,
+        _landmark_params(params, episode),
+        "measurement (lidar_frame)",
+        state_space=motion.state_space,
+    )
+
+
+MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {
+    "seed": _motion_seed,
+    "speed_state": _motion_speed_state,
+    "imu_accel": _motion_imu_accel,
+}
 MEASUREMENTS: dict[str, Callable[[dict[str, Any], Episode, MotionModel], MeasurementModel]] = {
-    "seed": _measurement_seed
+    "seed": _measurement_seed,
+    "lidar_frame": _measurement_lidar_frame,
 }
 
 
@@ -147,6 +187,8 @@ class Parts:
     extractor: str
     resample_threshold: float | None
     options: dict[str, Any]
+    #: Keyword options of the extractor (``extractor.radius`` for ``subtractive``).
+    extractor_options: dict[str, Any] = field(default_factory=dict)
 
 
 def _estimator_pf(parts: Parts) -> Estimator:
@@ -155,7 +197,7 @@ def _estimator_pf(parts: Parts) -> Estimator:
         raise ConfigError(f"estimator (pf): unknown key(s) {unknown}")
     try:
         resampler = resampling.get(parts.resampler)
-        extractor = extraction.get(parts.extractor)
+        extractor = extraction.make(parts.extractor, **parts.extractor_options)
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
     try:
@@ -249,10 +291,12 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
     ext_name, ext_opts = _pop_name(cfg["extractor"], "extractor")
     if res_opts:
         raise ConfigError(f"resampler: unknown key(s) {sorted(res_opts)}")
-    if ext_opts:
-        raise ConfigError(f"extractor: unknown key(s) {sorted(ext_opts)}")
     _choose(resampling.RESAMPLERS, res_name, "resampler")
     _choose(extraction.EXTRACTORS, ext_name, "extractor")
+    try:
+        extraction.make(ext_name, **ext_opts)
+    except EstimationError as exc:
+        raise ConfigError(str(exc)) from None
     parts = Parts(
         motion=motion,
         measurement=measurement,
@@ -261,5 +305,6 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
         extractor=ext_name,
         resample_threshold=None if threshold is None else float(threshold),
         options=est_opts,
+        extractor_options=ext_opts,
     )
     return builder(parts)

@@ -21,7 +21,7 @@ import numpy as np
 
 from models.base import POSE_SPACE, FloatArray, GaussianMeasurementModel, StateSpace
 from models.errors import ModelError
-from models.frames import lidar_to_global
+from models.frames import global_to_lidar, lidar_to_global
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -77,5 +77,75 @@ class SeedPylonMeasurement(GaussianMeasurementModel):
         norm = -np.log(2.0 * np.pi * self.sigma**2)
         for row in np.atleast_2d(np.asarray(rows, dtype=np.float64)):
             r = self.observed(row, states) - self.predict(states, row)
+            total += norm - 0.5 * np.sum(r * r, axis=1) / self.sigma**2
+        return total
+
+
+@dataclass(frozen=True, kw_only=True)
+class LidarFrameMeasurement(GaussianMeasurementModel):
+    """The lidar reading predicted in the lidar frame from the state's pose.
+
+    Instead of rotating the reading into the global frame with a (noisy) yaw and treating the
+    result as data (the seed's eq. 3), this model predicts what the lidar should read::
+
+        z = lidar reading (x right, y forward),    h(x) = global_to_lidar(landmark - p, yaw)
+
+    with ``p = (x, y)`` and ``yaw`` read through ``state_space.pose_indices``, so the lidar
+    informs the yaw as well as the position; Gaussian noise of ``sigma`` per lidar axis.
+    Writing ``d = landmark - p``, ``c, s = cos(yaw), sin(yaw)``::
+
+        h = (s d_x - c d_y,  c d_x + s d_y)
+
+    Parameters
+    ----------
+    landmark : (2,) array
+        Pylon position in the global frame, m.
+    sigma : float
+        Standard deviation per lidar axis, m (the lab's lidar: 0.0075 m; a larger value
+        absorbs model error).
+    state_space : StateSpace
+        Where the filter's state keeps x, y and yaw.
+    """
+
+    landmark: tuple[float, float] = (5.0, -5.0)
+    sigma: float = 0.02
+    state_space: StateSpace = POSE_SPACE
+    dim: int = 2
+    angle_indices: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.sigma) or self.sigma <= 0:
+            raise ModelError(f"measurement.sigma must be > 0 m, got {self.sigma}")
+        if len(self.landmark) != 2:
+            raise ModelError(f"measurement.landmark must be [x, y], got {self.landmark}")
+
+    def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
+        return np.broadcast_to(np.asarray(row, dtype=np.float64)[:2], (len(states), 2))
+
+    def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, iyaw = self.state_space.pose_indices
+        s = np.asarray(states, dtype=np.float64)
+        offset = np.stack([self.landmark[0] - s[:, ix], self.landmark[1] - s[:, iy]], axis=-1)
+        return global_to_lidar(offset, s[:, iyaw])
+
+    def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, iyaw = self.state_space.pose_indices
+        dx, dy = self.landmark[0] - state[ix], self.landmark[1] - state[iy]
+        c, s = np.cos(state[iyaw]), np.sin(state[iyaw])
+        h = np.zeros((2, self.state_space.dim))
+        h[0, ix], h[0, iy], h[0, iyaw] = -s, c, c * dx + s * dy
+        h[1, ix], h[1, iy], h[1, iyaw] = -c, -s, -s * dx + c * dy
+        return h
+
+    def noise_cov(self, row: FloatArray) -> FloatArray:
+        return np.eye(2) * self.sigma**2
+
+    def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
+        # Isotropic Gaussian in closed form (equal to the generic mixin, tested).
+        states = np.asarray(states, dtype=np.float64)
+        total = np.zeros(states.shape[0])
+        norm = -np.log(2.0 * np.pi * self.sigma**2)
+        for row in np.atleast_2d(np.asarray(rows, dtype=np.float64)):
+            r = np.asarray(row[:2])[None, :] - self.predict(states, row)
             total += norm - 0.5 * np.sum(r * r, axis=1) / self.sigma**2
         return total
