@@ -11,6 +11,9 @@ defaults:
   - likelihood: gaussian   # robust options: mixture, student_t (particle weights)
   - recovery: respread     # none, respread, augmented (kidnapping); see README "Robustness"
   - _self_
+  # Named presets that bundle the settings of a published result (configs/experiment/):
+  # `experiment=lab4_report`, `experiment=lab3_ekf`, `experiment=speed_lidar`.
+  - experiment: null
 
 # Number of particles (particle estimators only).
 particles: 1000

@@ -35,7 +35,10 @@ class OverrideError(EstimationError):
 
 @cache
 def _load(path: Path) -> dict[str, Any]:
-    doc = yaml.safe_load(path.read_text()) or {}
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return {}
     return doc if isinstance(doc, dict) else {}
 
 
@@ -48,12 +51,14 @@ def group_options(config_dir: Path = CONFIG_DIR) -> dict[str, list[str]]:
     }
 
 
-def _defaults(config_dir: Path) -> dict[str, str]:
+def _defaults(doc: dict[str, Any]) -> dict[str, str]:
+    """``{group: option}`` of a defaults list (``override /group`` entries included)."""
     out: dict[str, str] = {}
-    for item in _load(config_dir / "config.yaml").get("defaults", []):
+    for item in doc.get("defaults", []) or []:
         if isinstance(item, dict):
             for k, v in item.items():
-                out[str(k)] = str(v)
+                if v is not None:
+                    out[str(k).removeprefix("override ").strip("/")] = str(v)
     return out
 
 
@@ -100,7 +105,10 @@ def check_overrides(args: list[str], config_dir: Path = CONFIG_DIR) -> None:
     except HydraException as exc:
         raise OverrideError(f"bad override: {str(exc).splitlines()[0]}") from None
     groups = group_options(config_dir)
-    chosen: dict[str, list[str]] = {k: [v] for k, v in _defaults(config_dir).items()}
+    chosen: dict[str, list[str]] = {
+        k: [v] for k, v in _defaults(_load(config_dir / "config.yaml")).items()
+    }
+    explicit: set[str] = set()
     later: list[tuple[str, Any]] = []
     for o in parsed:
         key = o.key_or_group
@@ -120,8 +128,15 @@ def check_overrides(args: list[str], config_dir: Path = CONFIG_DIR) -> None:
                 if v not in groups[key]:
                     raise OverrideError(f"unknown {key} {v!r}; valid: {', '.join(groups[key])}")
             chosen[key] = values
+            explicit.add(key)
         else:
             later.append((key, o))
+    # A chosen option may itself override other groups' choices (experiment presets do).
+    for group, options in list(chosen.items()):
+        for option in options:
+            for g, v in _defaults(_load(config_dir / group / f"{option}.yaml")).items():
+                if g in groups and g not in explicit:
+                    chosen[g] = [v]
     primary = _load(config_dir / "config.yaml")
     top_keys = sorted({*groups, *(k for k in primary if k not in ("defaults", "hydra"))})
     for key, _ in later:

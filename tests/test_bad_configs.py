@@ -51,11 +51,11 @@ def _set(cfg: dict[str, Any], dotted: str, value: Any) -> dict[str, Any]:
 
 # (dotted key, bad value, substrings of the message)
 BAD_VALUES: list[tuple[str, Any, list[str]]] = [
-    ("estimator.name", "kalman", ["unknown estimator 'kalman'", "valid: pf"]),
+    ("estimator.name", "kalman", ["unknown estimator 'kalman'; valid:", "pf"]),
     ("resampler.name", "magic", ["unknown resampler 'magic'", "systematic"]),
-    ("extractor.name", "median", ["unknown extractor 'median'", "max_weight, mean"]),
-    ("motion.name", "bicycle", ["unknown motion 'bicycle'", "valid: seed"]),
-    ("measurement.name", "camera", ["unknown measurement 'camera'", "valid: seed"]),
+    ("extractor.name", "median", ["unknown extractor 'median'; valid:", "max_weight, mean"]),
+    ("motion.name", "bicycle", ["unknown motion 'bicycle'; valid:", "seed"]),
+    ("measurement.name", "camera", ["unknown measurement 'camera'; valid:", "seed"]),
     ("dataset.name", "rosbag", ["unknown dataset 'rosbag'", "csv, sim"]),
     ("likelihood.name", "cauchy", ["unknown likelihood 'cauchy'", "mixture, student_t"]),
     ("recovery.name", "pray", ["unknown recovery 'pray'", "augmented, none, respread"]),
@@ -172,9 +172,9 @@ def test_bad_expected_path_in_sidecar_is_a_dataset_error(tmp_path: Path) -> None
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        (["estimator=kalman"], "unknown estimator 'kalman'; valid: pf"),
+        (["estimator=kalman"], "unknown estimator 'kalman'; valid: ekf, pf, ukf"),
         (["resampler=magic"], "unknown resampler 'magic'; valid: multinomial, residual,"),
-        (["extractor=median"], "unknown extractor 'median'; valid: max_weight, mean"),
+        (["extractor=median"], "unknown extractor 'median'; valid: max_weight, mean,"),
         (["-m", "resampler=systematic,magic"], "unknown resampler 'magic'"),
         (["-m", "extractor=choice(mean,median)"], "unknown extractor 'median'"),
         (["recovery=pray"], "unknown recovery 'pray'; valid: augmented, none, respread"),
@@ -209,9 +209,9 @@ def test_check_overrides_accepts_valid_command_lines(args: list[str]) -> None:
 def test_cli_bad_configs_exit_2_one_line_before_any_work(tmp_path: Path) -> None:
     missing = tmp_path / "missing.csv"  # a config error must be reported before the dataset
     cases: list[tuple[list[str], str]] = [
-        (["estimator=kalman"], "error: unknown estimator 'kalman'; valid: pf"),
+        (["estimator=kalman"], "error: unknown estimator 'kalman'; valid: ekf, pf, ukf"),
         (["resampler=magic"], "error: unknown resampler 'magic'; valid: multinomial,"),
-        (["extractor=median"], "error: unknown extractor 'median'; valid: max_weight, mean"),
+        (["extractor=median"], "error: unknown extractor 'median'; valid: max_weight, mean,"),
         (["-m", "resampler=systematic,magic"], "error: unknown resampler 'magic'"),
         (["partcles=10"], "error: unknown config key 'partcles'"),
         (["particles=0"], "error: particles must be an integer in [1, 50,000,000], got 0"),
