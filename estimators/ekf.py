@@ -18,6 +18,11 @@ One step, with the *same* model objects the particle filter uses:
 
 The step's ``log_likelihood`` is the predictive log-density of its rows,
 ``sum_k log N(y_k; 0, S_k)`` (the innovation and its covariance of each sequential update).
+
+After every predict and update the covariance goes through
+:func:`estimators.covariance.repair_covariance`: symmetrised, eigenvalues floored if it lost
+positive definiteness (the step's ``recovered`` flag, counted in ``recoveries``), a
+:class:`~estimators.gaussian.FilterDivergence` if it is no longer finite.
 """
 
 from __future__ import annotations
@@ -28,11 +33,12 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
+from estimators.covariance import repair_covariance
 from estimators.gaussian import (
+    FilterDivergence,
     check_covariance,
     gaussian_log_pdf,
     lift_prior,
-    symmetrize,
     wrap_state,
 )
 from models.base import MeasurementModel, MotionModel, StateSpace
@@ -53,9 +59,16 @@ class EKF:
     motion: MotionModel
     measurement: MeasurementModel
     _kf: ExtendedKalmanFilter = field(init=False, repr=False)
+    _repaired: bool = field(init=False, default=False, repr=False)
 
     def __post_init__(self) -> None:
         self._kf = ExtendedKalmanFilter(dim_x=self.state_space.dim, dim_z=self.measurement.dim)
+
+    def _checked(self, p: FloatArray, what: str) -> FloatArray:
+        """``p`` symmetrised and repaired if it lost positive definiteness (noted for the step)."""
+        fix = repair_covariance(p, what=what)
+        self._repaired = self._repaired or fix.repaired
+        return fix.cov
 
     @property
     def state_space(self) -> StateSpace:
@@ -83,7 +96,7 @@ class EKF:
         q = self.motion.noise_cov(x, control, dt)
         kf = self._kf
         kf.x = wrap_state(self.state_space, self.motion.mean(x[None, :], control, dt)[0])
-        kf.P = symmetrize(f @ self.P @ f.T + q)
+        kf.P = self._checked(f @ self.P @ f.T + q, "ekf predict")
         kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
 
     def update_row(self, row: FloatArray) -> float:
@@ -91,18 +104,25 @@ class EKF:
         kf, meas = self._kf, self.measurement
         x = self.x
         z = np.asarray(meas.observed(row, x[None, :])[0], dtype=np.float64)
-        kf.update(
-            z,
-            HJacobian=lambda s: meas.jacobian(np.asarray(s).reshape(-1), row),
-            Hx=lambda s: meas.predict(np.asarray(s).reshape(1, -1), row)[0],
-            R=meas.noise_cov(row),
-            residual=meas.residual,
-        )
+        r = meas.noise_cov(row)
+        if not (np.isfinite(z).all() and np.isfinite(r).all()):
+            raise FilterDivergence("ekf update: the measurement model gave a non-finite z or R")
+        try:
+            kf.update(
+                z,
+                HJacobian=lambda s: meas.jacobian(np.asarray(s).reshape(-1), row),
+                Hx=lambda s: meas.predict(np.asarray(s).reshape(1, -1), row)[0],
+                R=r,
+                residual=meas.residual,
+            )
+        except np.linalg.LinAlgError:
+            raise FilterDivergence("ekf update: the innovation covariance is singular") from None
         kf.x = wrap_state(self.state_space, np.asarray(kf.x).reshape(-1))
-        kf.P = symmetrize(np.asarray(kf.P))
+        kf.P = self._checked(np.asarray(kf.P), "ekf update")
         return gaussian_log_pdf(np.asarray(kf.y), np.asarray(kf.S))
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
+        self._repaired = False
         self.predict(dt, control)
         rows = np.asarray(measurement, dtype=np.float64)
         log_lik = float("nan")
@@ -116,6 +136,7 @@ class EKF:
             cov=self.P.copy(),
             updated=bool(len(rows)),
             log_likelihood=log_lik,
+            recovered=self._repaired,
         )
 
     def snapshot(self) -> Snapshot:

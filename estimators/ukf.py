@@ -18,6 +18,12 @@ the rest, the *same* objects the PF and the EKF use:
   the same problem; the state's angles are wrapped when the correction is added.
 
 The step's ``log_likelihood`` is ``sum_k log N(y_k; 0, S_k)`` over its sequential updates.
+
+The prior's and every predicted and updated covariance go through
+:func:`estimators.covariance.repair_covariance` (symmetrised; eigenvalues floored if it lost
+positive definiteness, which sets the step's ``recovered`` flag; a
+:class:`~estimators.gaussian.FilterDivergence` if it is no longer finite), so the sigma points
+always have a Cholesky factor.
 """
 
 from __future__ import annotations
@@ -27,16 +33,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
+from estimators.covariance import repair_covariance
 from estimators.gaussian import (
     FilterDivergence,
     check_covariance,
     gaussian_log_pdf,
     lift_prior,
     measurement_mean,
-    symmetrize,
     wrap_state,
 )
 from models.base import MeasurementModel, MotionModel, StateSpace
@@ -78,6 +84,7 @@ class UKF:
     kappa: float = 0.0
     _kf: _BatchUKF = field(init=False, repr=False)
     _points: MerweScaledSigmaPoints = field(init=False, repr=False)
+    _repaired: bool = field(init=False, default=False, repr=False)
 
     def __post_init__(self) -> None:
         n = self.state_space.dim
@@ -124,7 +131,13 @@ class UKF:
     def reset(self, prior: Prior, rng: np.random.Generator) -> None:
         x, p = lift_prior(prior, self.state_space)
         self._kf.x = x
-        self._kf.P = p
+        self._kf.P = self._checked(p, "ukf prior")
+
+    def _checked(self, p: FloatArray, what: str) -> FloatArray:
+        """``p`` symmetrised and repaired if it lost positive definiteness (noted for the step)."""
+        fix = repair_covariance(p, what=what)
+        self._repaired = self._repaired or fix.repaired
+        return fix.cov
 
     def _guard(self, what: str, fn: Callable[[], None]) -> None:
         try:
@@ -142,9 +155,15 @@ class UKF:
         def fx(sigmas: FloatArray, step: float) -> FloatArray:
             return self.motion.mean(sigmas, control, step)
 
-        self._guard("predict", lambda: kf.predict(dt=dt, fx=fx))
+        def ut(*args: Any) -> tuple[FloatArray, FloatArray]:
+            # filterpy draws the next sigma points from the predicted P inside predict():
+            # repair it here, between the unscented transform and those sigma points.
+            x, p = unscented_transform(*args)
+            return x, self._checked(p, "ukf predict")
+
+        self._guard("predict", lambda: kf.predict(dt=dt, fx=fx, UT=ut))
         kf.x = wrap_state(self.state_space, kf.x)
-        kf.P = symmetrize(kf.P)
+        kf.P = self._checked(kf.P, "ukf predict")
 
     def update_row(self, row: FloatArray, *, redraw: bool) -> float:
         """One sequential update with one row; returns ``log N(y; 0, S)``."""
@@ -159,10 +178,11 @@ class UKF:
             return np.asarray(meas.predict(np.asarray(s).reshape(1, -1), row)[0])
 
         self._guard("update", lambda: kf.update(z, R=meas.noise_cov(row), hx=hx))
-        kf.P = symmetrize(kf.P)
+        kf.P = self._checked(kf.P, "ukf update")
         return gaussian_log_pdf(np.asarray(kf.y), np.asarray(kf.S))
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
+        self._repaired = False
         self.predict(dt, control)
         rows = np.asarray(measurement, dtype=np.float64)
         log_lik = float("nan")
@@ -176,6 +196,7 @@ class UKF:
             cov=self.P.copy(),
             updated=bool(len(rows)),
             log_likelihood=log_lik,
+            recovered=self._repaired,
         )
 
     def snapshot(self) -> Snapshot:
