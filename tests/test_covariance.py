@@ -144,6 +144,6 @@ def test_nan_is_reported_never_propagated(episode: Episode, cls: type) -> None:
     speed = episode.scenario.path_length / (episode.n_steps * episode.nominal_dt)
     est = cls(motion=SeedMotion(mean_speed=speed), measurement=_BrokenNoise())
     # EKF: caught before filterpy inverts a NaN S; UKF: the updated covariance is NaN.
-    with pytest.raises(FilterDivergence, match="non-finite z or R|no longer finite") as info:
+    with pytest.raises(FilterDivergence, match=r"non-finite z or R|no longer finite") as info:
         _run(est, episode, wiring.build_prior({"kind": "known"}, episode))
     assert "\n" not in str(info.value) and info.value.exit_code == 2
