@@ -187,7 +187,7 @@ def _motion_imu_accel(params: dict[str, Any], episode: Episode) -> MotionModel:
             raise ConfigError(
                 f"motion (imu_accel): accel_var must be [var_x, var_y], got {p['accel_var']!r}"
             )
-        p["accel_var"] = tuple(float(v) for v in p["accel_var"])
+        p["accel_var"] = number_list(p["accel_var"], 2, "motion.accel_var", "[var_x, var_y]")
     return construct(ImuAccelMotion, p, "motion (imu_accel)")
 
 
@@ -196,7 +196,7 @@ def _landmark_params(params: dict[str, Any], episode: Episode) -> dict[str, Any]
     if p.get("landmark") is None:
         p["landmark"] = tuple(float(v) for v in episode.scenario.landmarks[0])
     else:
-        p["landmark"] = tuple(p["landmark"])
+        p["landmark"] = number_list(p["landmark"], 2, "measurement.landmark", "[x, y] (m)")
     return p
 
 
@@ -289,6 +289,13 @@ def build_recovery(params: dict[str, Any] | None, region_points: Any) -> Recover
         p["spread"] = tuple(spread)
     region = Region.around(region_points, float(margin))
     return construct(Recovery, {**p, **fixed}, f"recovery ({name})", region=region)
+
+
+def number_list(value: Any, n: int, key: str, what: str) -> tuple[float, ...]:
+    """``value`` as ``n`` finite floats, or a :class:`ConfigError` naming ``key``."""
+    if not isinstance(value, list | tuple) or len(value) != n or not all(map(_is_number, value)):
+        raise ConfigError(f"{key} must be {what}, got {value!r}")
+    return tuple(float(v) for v in value)
 
 
 def _is_number(value: Any) -> bool:
@@ -458,12 +465,19 @@ def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
     if unknown:
         raise ConfigError(f"start ({kind}): unknown key(s) {unknown}; valid: {sorted(allowed)}")
     if kind == "known":
-        std = tuple(float(v) for v in p.get("pose_std", (0.01, 0.01, 0.01)))
-        if len(std) != 3 or min(std) < 0:
-            raise ConfigError(f"start.pose_std must be three numbers >= 0, got {std}")
-        return Prior(kind="known", pose=episode.scenario.start_pose, pose_std=std)
-    margin = float(p.get("margin", 1.0))
-    yaw_std = float(p.get("yaw_std", 0.0))
+        raw = p.get("pose_std", (0.01, 0.01, 0.01))
+        std = number_list(raw, 3, "start.pose_std", "three numbers >= 0 (m, m, rad)")
+        if min(std) < 0:
+            raise ConfigError(f"start.pose_std must be three numbers >= 0, got {raw!r}")
+        return Prior(
+            kind="known", pose=episode.scenario.start_pose, pose_std=(std[0], std[1], std[2])
+        )
+    margin_raw, yaw_raw = p.get("margin", 1.0), p.get("yaw_std", 0.0)
+    if not (_is_number(margin_raw) and _is_number(yaw_raw)):
+        raise ConfigError(
+            f"start: margin and yaw_std must be numbers >= 0, got {margin_raw!r}, {yaw_raw!r}"
+        )
+    margin, yaw_std = float(margin_raw), float(yaw_raw)
     if margin < 0 or yaw_std < 0:
         raise ConfigError(f"start: margin and yaw_std must be >= 0, got {margin}, {yaw_std}")
     path = episode.scenario.expected_path
