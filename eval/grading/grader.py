@@ -1,0 +1,284 @@
+"""Grade one submission against a rubric: one child process per test, scores, results files.
+
+Recommended import: ``from eval.grading.grader import grade_submission, find_submissions``.
+
+:func:`grade_submission` never raises for anything a submission does: every fault becomes a
+test status and a reason (:mod:`eval.grading.sandbox`). It writes, into ``out_dir``:
+
+* ``results.json``: the Gradescope autograder format (:mod:`eval.grading.gradescope`);
+* ``summary.txt``: the same in a few human-readable lines.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from datasets.atomic import atomic_write_text
+from datasets.types import Episode
+from eval import metrics, wiring
+from eval.grading import GradingError
+from eval.grading.context import SubmissionContext
+from eval.grading.rubric import TRUTH_METRICS, Rubric, TestSpec
+from eval.grading.sandbox import ChildRun, Limits, run_in_child
+from models.errors import EstimationError
+from models.motion import seed_mean_speed
+
+RESULTS_FILE = "results.json"
+SUMMARY_FILE = "summary.txt"
+
+_EPISODES: dict[str, Episode] = {}
+
+
+def episode_for(test: TestSpec) -> Episode:
+    """The test's episode (built once per process and dataset config; deterministic)."""
+    key = json.dumps(test.dataset, sort_keys=True, default=str)
+    if key not in _EPISODES:
+        try:
+            episode = wiring.build_dataset(dict(test.dataset))
+        except EstimationError as exc:
+            raise GradingError(f"rubric test {test.number} ({test.name!r}): {exc}") from None
+        if test.metric in TRUTH_METRICS and not episode.has_truth:
+            raise GradingError(
+                f"rubric test {test.number} ({test.name!r}): metric {test.metric} needs ground "
+                f"truth, and {episode.source} has none"
+            )
+        _EPISODES[key] = episode
+    return _EPISODES[key]
+
+
+def check_rubric(rubric: Rubric) -> None:
+    """Build every test's dataset now, so a bad rubric fails before any student runs."""
+    for test in rubric.tests:
+        episode_for(test)
+
+
+def metric_value(name: str, poses: np.ndarray, episode: Episode) -> float:
+    """The rubric metric ``name`` of ``(T, 3)`` reported poses on ``episode``."""
+    if name == "path_rmse":
+        return metrics.rmse(metrics.path_error(poses, episode.scenario.expected_path))
+    truth = episode.truth
+    assert truth is not None
+    if name == "heading_rmse":
+        return metrics.rmse(metrics.heading_error(poses[:, 2], truth[:, 2]))
+    err = metrics.ate(poses, truth)
+    if name == "ate_rmse":
+        return metrics.rmse(err)
+    finite = err[np.isfinite(err)]
+    if name == "ate_max":
+        return float(np.max(finite)) if finite.size else float("nan")
+    if name == "final_ate":
+        return float(err[-1])
+    raise GradingError(f"unknown metric {name!r}")  # pragma: no cover - validated by the rubric
+
+
+@dataclass(frozen=True, kw_only=True)
+class TestOutcome:
+    """The graded result of one rubric test."""
+
+    __test__ = False
+
+    test: TestSpec
+    status: str
+    reason: str
+    value: float | None
+    credit: float
+    score: float
+    run: ChildRun
+    dataset: str
+
+    @property
+    def passed(self) -> bool:
+        return self.status == "ok" and self.credit >= 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class StudentResult:
+    student: str
+    submission: Path
+    rubric: Rubric
+    outcomes: tuple[TestOutcome, ...]
+    wall_s: float
+    problem: str = ""  #: a reason no test could run (no submission file found)
+
+    @property
+    def score(self) -> float:
+        return round(sum(o.score for o in self.outcomes), 4)
+
+    @property
+    def max_score(self) -> float:
+        return self.rubric.max_score
+
+
+def make_context(test: TestSpec, episode: Episode) -> SubmissionContext:
+    return SubmissionContext(
+        particles=test.particles,
+        dt=float(episode.nominal_dt),
+        n_steps=episode.n_steps,
+        landmarks=episode.scenario.landmarks.copy(),
+        expected_path=episode.scenario.expected_path.copy(),
+        start_pose=episode.scenario.start_pose.copy(),
+        start=test.start,
+        mean_speed=seed_mean_speed(
+            episode.scenario.path_length, episode.n_steps, episode.nominal_dt
+        ),
+        test_name=test.name,
+        options=dict(test.options),
+    )
+
+
+def make_prior(test: TestSpec, episode: Episode) -> Any:
+    params: dict[str, Any] = {"kind": test.start}
+    if test.start == "unknown":
+        params["margin"] = test.start_margin
+    return wiring.build_prior(params, episode)
+
+
+def grade_test(submission: Path, test: TestSpec, rubric: Rubric) -> TestOutcome:
+    episode = episode_for(test)
+    limits = Limits(
+        time_limit=test.time_limit,
+        cpu_limit=test.cpu_limit,
+        import_time_limit=rubric.import_time_limit,
+        memory_mb=test.memory_mb,
+    )
+    run = run_in_child(
+        submission,
+        episode,
+        make_context(test, episode),
+        make_prior(test, episode),
+        test.seed,
+        limits,
+    )
+    value: float | None = None
+    credit = 0.0
+    reason = run.reason
+    if run.ok:
+        v = metric_value(test.metric, run.poses, episode)
+        value = v if math.isfinite(v) else None
+        credit = test.credit(value)
+        reason = ""
+    score = round(test.points * credit, 4)
+    return TestOutcome(
+        test=test,
+        status=run.status,
+        reason=reason,
+        value=value,
+        credit=credit,
+        score=score,
+        run=run,
+        dataset=episode.name,
+    )
+
+
+def grade_submission(
+    submission: Path | None,
+    rubric: Rubric,
+    out_dir: Path | None = None,
+    *,
+    student: str | None = None,
+    problem: str = "",
+) -> StudentResult:
+    """Grade ``submission`` on every test of ``rubric``; write results into ``out_dir``.
+
+    ``submission=None`` (with ``problem`` saying why) grades nothing and gives every test
+    zero points with that reason, so a student with a broken upload still gets a results file.
+    """
+    from eval.grading.gradescope import results_json, summary_text
+
+    t0 = time.monotonic()
+    outcomes: list[TestOutcome] = []
+    for test in rubric.tests:
+        if submission is None:
+            outcomes.append(_missing(test, problem or "no submission"))
+        else:
+            outcomes.append(grade_test(submission, test, rubric))
+    result = StudentResult(
+        student=student or (submission.stem if submission else "unknown"),
+        submission=submission or Path(),
+        rubric=rubric,
+        outcomes=tuple(outcomes),
+        wall_s=time.monotonic() - t0,
+        problem=problem,
+    )
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / SUMMARY_FILE, summary_text(result))
+        atomic_write_text(
+            out / RESULTS_FILE, json.dumps(results_json(result), indent=2, allow_nan=False) + "\n"
+        )
+    return result
+
+
+def _missing(test: TestSpec, problem: str) -> TestOutcome:
+    run = ChildRun(
+        poses=np.empty((0, 3)),
+        covs=np.empty((0, 2, 2)),
+        status="import_error",
+        reason=problem,
+        steps_done=0,
+        wall_s=0.0,
+    )
+    return TestOutcome(
+        test=test,
+        status="import_error",
+        reason=problem,
+        value=None,
+        credit=0.0,
+        score=0.0,
+        run=run,
+        dataset="",
+    )
+
+
+def find_submission(entry: Path) -> tuple[Path | None, str]:
+    """The importable submission in a student's entry (a file or a folder), or why there is
+    none. A folder is a package if it has ``__init__.py``; otherwise its ``submission.py``, or
+    its only ``.py`` file."""
+    if entry.is_file():
+        if entry.suffix != ".py":
+            return None, f"{entry.name} is not a Python file"
+        return entry, ""
+    if (entry / "__init__.py").is_file():
+        return entry, ""
+    if (entry / "submission.py").is_file():
+        return entry / "submission.py", ""
+    files = sorted(p for p in entry.glob("*.py") if not p.name.startswith("."))
+    if len(files) == 1:
+        return files[0], ""
+    if not files:
+        return None, "no Python file found in the submission"
+    return None, (
+        f"{len(files)} Python files and no submission.py or __init__.py: cannot tell which "
+        "one to grade"
+    )
+
+
+def find_submissions(folder: Path) -> list[tuple[str, Path]]:
+    """``(student id, entry)`` for every student in ``folder``, sorted by id (deterministic).
+
+    One entry per student: a ``.py`` file (id: its stem) or a subfolder (id: its name).
+    Hidden names and ``__pycache__`` are skipped.
+    """
+    if not folder.is_dir():
+        raise GradingError(f"{folder}: no such submissions folder")
+    entries = []
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith((".", "_")):
+            continue
+        if p.is_dir() or p.suffix == ".py":
+            entries.append((p.stem if p.is_file() else p.name, p))
+    ids = [s for s, _ in entries]
+    dup = sorted({s for s in ids if ids.count(s) > 1})
+    if dup:
+        raise GradingError(f"{folder}: two entries for the same student id(s) {dup}")
+    if not entries:
+        raise GradingError(f"{folder}: no submissions (expected .py files or one folder each)")
+    return entries
