@@ -206,11 +206,15 @@ def _figure(path: Path, draw: Any, size: tuple[float, float] = (7.0, 4.0)) -> No
 def _md_table(frame: pd.DataFrame, floatfmt: str = ".3f") -> str:
     cols = list(frame.columns)
     lines = ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
-    for _, row in frame.iterrows():
+    for row in frame.to_dict("records"):
         cells = []
         for c in cols:
             v = row[c]
-            if isinstance(v, float):
+            if isinstance(v, bool | np.bool_):
+                cells.append(str(bool(v)))
+            elif isinstance(v, int | np.integer):
+                cells.append(str(int(v)))
+            elif isinstance(v, float | np.floating):
                 cells.append("" if np.isnan(v) else format(v, floatfmt))
             else:
                 cells.append(str(v).replace("|", "\\|").replace("\n", " "))

@@ -1,0 +1,5 @@
+"""A correct submission: the reference solution."""
+
+from templates.reference import make_estimator
+
+__all__ = ["make_estimator"]
