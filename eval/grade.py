@@ -13,8 +13,9 @@ In class mode the command lists the students (sorted; one ``.py`` file or one su
 and runs a Hydra **multirun** over ``student_index=range(0, N)``, so each student is one Hydra
 job and any launcher plugin (joblib locally, submitit on SLURM) spreads them out; when the
 jobs are done it gathers every ``students/<id>/results.json`` into ``grades.csv`` and the class
-report. Exit codes: 0 graded (whatever the students' code did); 2 bad input (rubric,
-folder, option; one line on stderr); 130 interrupted.
+report. Exit codes: 0 graded (whatever the students' code did); 1 some grading jobs died
+(their students are marked ``missing_results`` and the class outputs are still written); 2 bad
+input (rubric, folder, option; one line on stderr); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -29,7 +30,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from models.errors import EstimationError
 
-OUR_KEYS = ("submission", "submissions", "rubric", "visible_only", "out", "student_index")
+OUR_KEYS = (
+    "submission",
+    "submissions",
+    "rubric",
+    "visible_only",
+    "out",
+    "student_index",
+    "child_user",
+)
 
 
 def _scan(argv: list[str]) -> dict[str, str]:
@@ -70,6 +79,7 @@ def grade_job(cfg: DictConfig) -> float:
     assert isinstance(plain, dict)
     rubric = load_rubric(str(plain["rubric"]))
     out = Path(str(plain["out"]))
+    user = plain.get("child_user") or None
     index = plain.get("student_index")
     if index is None:
         visible = _truthy(plain.get("visible_only"))
@@ -78,7 +88,12 @@ def grade_job(cfg: DictConfig) -> float:
         entry = Path(str(plain["submission"]))
         sub, problem = find_submission(entry)
         result = grade_submission(
-            sub, rubric, out, student=entry.stem if entry.is_file() else entry.name, problem=problem
+            sub,
+            rubric,
+            out,
+            student=entry.stem if entry.is_file() else entry.name,
+            problem=problem,
+            child_user=user,
         )
         from eval.grading.gradescope import summary_text
 
@@ -92,7 +107,9 @@ def grade_job(cfg: DictConfig) -> float:
     sub, problem = find_submission(entry)
     target = out / "students" / sid
     try:
-        result = grade_submission(sub, rubric, target, student=sid, problem=problem)
+        result = grade_submission(
+            sub, rubric, target, student=sid, problem=problem, child_user=user
+        )
     except Exception as exc:  # a harness bug must not cost the other students their grades
         result = grade_submission(
             None,
@@ -108,7 +125,7 @@ def grade_job(cfg: DictConfig) -> float:
 def main(argv: list[str] | None = None) -> int:
     from eval.grading import GradingError
     from eval.grading.classreport import class_summary, write_class_outputs
-    from eval.grading.grader import check_rubric, find_submissions
+    from eval.grading.grader import check_child_user, check_rubric, find_submissions
     from eval.grading.rubric import load_rubric
 
     args = list(sys.argv[1:] if argv is None else argv)
@@ -138,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         elif visible:
             rubric = rubric.visible_only()
         check_rubric(rubric)
+        check_child_user(opts.get("child_user") or None)
         out = Path(opts.get("out") or f"outputs/grading/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
         out = out.resolve()
         extra = [a for a in args if not a.lstrip("+").startswith("out=")]
@@ -153,9 +171,24 @@ def main(argv: list[str] | None = None) -> int:
             f"out={out}",
             f"student_index=range(0,{len(students)})",
         ]
-        grade_job()
+        failed = ""
+        try:
+            grade_job()
+        except SystemExit as exc:  # Hydra reports a failed job or launcher and exits
+            if exc.code not in (0, None):
+                failed = f"the multirun exited with code {exc.code}"
+        except Exception as exc:  # a launcher or worker died (e.g. a worker was killed)
+            failed = f"{type(exc).__name__}: {exc}".splitlines()[0]
         frame = write_class_outputs(out, rubric, [s for s, _ in students])
         print(class_summary(frame, rubric, out))
+        if failed:
+            missing = sorted(set(frame[frame["status"] == "missing_results"]["student"]))
+            print(
+                f"error: grading jobs failed ({failed}); {len(missing)} student(s) without "
+                f"results are marked missing_results in {out / 'grades.csv'}",
+                file=sys.stderr,
+            )
+            return 1
         return 0
     except EstimationError as exc:
         print(f"error: {exc}", file=sys.stderr)

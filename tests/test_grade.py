@@ -380,3 +380,49 @@ def test_find_submission_rules(tmp_path: Path) -> None:
     r = grade_submission(None, rubric(), tmp_path / "out", student="dave", problem=why)
     assert r.score == 0.0 and all(o.reason == why for o in r.outcomes)
     validate_results(json.loads((tmp_path / "out" / "results.json").read_text()))
+
+
+def _readable_by_others(path: Path) -> bool:
+    p = path.resolve()
+    dirs = [p, *p.parents] if p.is_dir() else list(p.parents)
+    return all(d.stat().st_mode & 0o001 for d in dirs)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="child_user needs a root grader")
+def test_child_user_cannot_signal_the_grader_or_read_its_files(
+    graded: dict[str, StudentResult],
+) -> None:
+    import pwd
+    import shutil
+    import tempfile
+
+    try:
+        pwd.getpwnam("nobody")
+    except KeyError:
+        pytest.skip("no user 'nobody' on this machine")
+    if not _readable_by_others(REPO):
+        pytest.skip(f"{REPO} is not readable by other users")
+    folder = Path(tempfile.mkdtemp(prefix="pfgrade-test-"))
+    try:
+        folder.chmod(0o755)
+        secret = folder / "hidden_truth.csv"
+        secret.write_text("t,true_x\n0,1\n")
+        secret.chmod(0o600)
+        (folder / "killer.py").write_text(
+            "import os\ndef make_estimator(c):\n    os.kill(os.getppid(), 9)\n"
+        )
+        (folder / "reader.py").write_text(
+            f"def make_estimator(c):\n    open({str(secret)!r}).read()\n"
+        )
+        for p in folder.glob("*.py"):
+            p.chmod(0o644)
+        doc = copy.deepcopy(RUBRIC_DOC)
+        doc["tests"] = doc["tests"][:1]
+        rub = rubric(doc)
+        for name in ("killer", "reader"):
+            o = grade_submission(folder / f"{name}.py", rub, child_user="nobody").outcomes[0]
+            assert o.status == "exception" and "PermissionError" in o.reason, (name, o.reason)
+        ok = grade_submission(sample("correct"), rub, child_user="nobody").outcomes[0]
+        assert ok.status == "ok" and ok.value == graded["correct"].outcomes[0].value
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)

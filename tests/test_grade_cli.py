@@ -191,6 +191,33 @@ def test_class_of_30_grades_in_parallel_with_joblib(tmp_path: Path) -> None:
         assert f"]({png})" in report
         assert (out / png).stat().st_size > 10_000
     assert "| timeout | 2 | 1 |" in report and "| exception | 6 | 3 |" in report
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 3 and "30 students" in page
+
+
+def test_class_grades_with_the_submitit_local_launcher(tmp_path: Path) -> None:
+    """The SLURM path's code, run locally: the same jobs through hydra-submitit-launcher."""
+    subs = tmp_path / "subs"
+    subs.mkdir()
+    (subs / "good.py").write_text((TEMPLATES / "reference.py").read_text())
+    (subs / "bad.py").write_text(BROKEN["tuple"][0])
+    doc = {**CLASS_RUBRIC, "tests": CLASS_RUBRIC["tests"][:1]}
+    rubric_path = tmp_path / "r.yaml"
+    rubric_path.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    proc = run_grade(
+        f"submissions={subs}",
+        f"rubric={rubric_path}",
+        f"out={out}",
+        "hydra/launcher=submitit_local",
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    multirun = yaml.safe_load((out / "multirun.yaml").read_text())
+    assert "submitit" in multirun["hydra"]["launcher"]["_target_"]
+    grades = pd.read_csv(out / "grades.csv", keep_default_na=False, na_values=[""])
+    assert dict(zip(grades["student"], grades["score"], strict=True)) == {"bad": 0.0, "good": 5.0}
+    assert list(grades["status"]) == ["invalid_output", "ok"]
 
 
 def test_student_local_run_sees_only_visible_tests(tmp_path: Path) -> None:

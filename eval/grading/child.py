@@ -230,6 +230,24 @@ def serve(in_fd: int, out_fd: int) -> int:
             return 1
 
 
+def _preload() -> None:
+    """Import numpy and the project's models and estimators before the submission (and before
+    switching users: the Python installation need not be readable by the child's user)."""
+    for name in (
+        "json",
+        "numpy.random",
+        "estimators.base",
+        "estimators.extraction",
+        "estimators.particle_filter",
+        "estimators.resampling",
+        "eval.grading.context",
+        "eval.grading.protocol",
+        "models.measurement",
+        "models.motion",
+    ):
+        importlib.import_module(name)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eval.grading.child")
     ap.add_argument("--in-fd", type=int, required=True)
@@ -238,8 +256,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpu-import", type=float, required=True)
     ap.add_argument("--cpu-hard", type=float, required=True)
     ap.add_argument("--fsize-mb", type=int, default=64)
+    ap.add_argument("--user", default="", help="uid:gid to switch to (the parent is root)")
     args = ap.parse_args(argv)
     _set_limits(args.memory_mb, args.cpu_import, args.cpu_hard, args.fsize_mb)
+    _preload()
+    if args.user:
+        try:
+            uid, gid = (int(v) for v in args.user.split(":"))
+            os.setgroups([])
+            os.setgid(gid)
+            os.setuid(uid)
+        except (OSError, ValueError) as exc:
+            from eval.grading import protocol
+
+            protocol.send(
+                args.out_fd,
+                _error("setup", None, None, kind="harness", message=f"cannot switch user: {exc}"),
+            )
+            return 1
     code = serve(args.in_fd, args.out_fd)
     sys.stdout.flush()
     sys.stderr.flush()

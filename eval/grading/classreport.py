@@ -29,6 +29,8 @@ from eval.grading.rubric import Rubric, load_rubric
 GRADES_FILE = "grades.csv"
 STUDENTS_FILE = "students.csv"
 REPORT_FILE = "report.md"
+HTML_FILE = "report.html"
+FIGURES = ("score_distribution.png", "pass_rates.png", "metric_distribution.png")
 GRADE_COLUMNS = [
     "student",
     "test_number",
@@ -297,7 +299,44 @@ def write_class_outputs(out: Path, rubric: Rubric, students: list[str]) -> pd.Da
         size=(8.0, 4.5),
     )
     atomic_write_text(out / REPORT_FILE, report_markdown(grades, totals, per_test, rubric))
+    atomic_write_text(out / HTML_FILE, report_html(out, totals, per_test, rubric))
     return grades
+
+
+def report_html(out: Path, students: pd.DataFrame, per_test: pd.DataFrame, rubric: Rubric) -> str:
+    """A self-contained HTML report: the tables and the figures embedded (no network)."""
+    import base64
+    import html
+
+    imgs = []
+    for name in FIGURES:
+        data = base64.b64encode((out / name).read_bytes()).decode()
+        imgs.append(f'<p><img alt="{name}" src="data:image/png;base64,{data}"></p>')
+    style = (
+        "body{font-family:sans-serif;max-width:60em;margin:2em auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+    )
+    return "\n".join(
+        [
+            "<!doctype html><html><head><meta charset='utf-8'>",
+            f"<title>Grading report: {html.escape(rubric.name)}</title>",
+            f"<style>{style}</style></head><body>",
+            f"<h1>Grading report: rubric {html.escape(rubric.name)}</h1>",
+            f"<p>{html.escape(rubric.description.strip())}</p>",
+            f"<p>{len(students)} students, {len(rubric.tests)} tests, "
+            f"{rubric.max_score:g} points.</p>",
+            "<h2>Score distribution</h2>",
+            imgs[0],
+            "<h2>Per-test results</h2>",
+            per_test.to_html(index=False, float_format=lambda v: f"{v:.3f}"),
+            imgs[1],
+            "<h2>Metric distribution</h2>",
+            imgs[2],
+            "<h2>Students</h2>",
+            students.to_html(index=False, float_format=lambda v: f"{v:.2f}"),
+            "</body></html>",
+        ]
+    )
 
 
 def class_summary(grades: pd.DataFrame, rubric: Rubric, out: Path) -> str:

@@ -140,13 +140,31 @@ def make_prior(test: TestSpec, episode: Episode) -> Any:
     return wiring.build_prior(params, episode)
 
 
-def grade_test(submission: Path, test: TestSpec, rubric: Rubric) -> TestOutcome:
+def check_child_user(user: str | None) -> None:
+    """``child_user`` needs a root grader and an existing user; one clear error otherwise."""
+    if not user:
+        return
+    import os
+    import pwd
+
+    if os.geteuid() != 0:
+        raise GradingError(f"child_user={user}: switching users needs the grader to run as root")
+    try:
+        pwd.getpwnam(user)
+    except KeyError:
+        raise GradingError(f"child_user={user}: no such user on this machine") from None
+
+
+def grade_test(
+    submission: Path, test: TestSpec, rubric: Rubric, child_user: str | None = None
+) -> TestOutcome:
     episode = episode_for(test)
     limits = Limits(
         time_limit=test.time_limit,
         cpu_limit=test.cpu_limit,
         import_time_limit=rubric.import_time_limit,
         memory_mb=test.memory_mb,
+        user=child_user,
     )
     run = run_in_child(
         submission,
@@ -184,11 +202,13 @@ def grade_submission(
     *,
     student: str | None = None,
     problem: str = "",
+    child_user: str | None = None,
 ) -> StudentResult:
     """Grade ``submission`` on every test of ``rubric``; write results into ``out_dir``.
 
     ``submission=None`` (with ``problem`` saying why) grades nothing and gives every test
     zero points with that reason, so a student with a broken upload still gets a results file.
+    ``child_user``: run the submission as this user (see :class:`~eval.grading.sandbox.Limits`).
     """
     from eval.grading.gradescope import results_json, summary_text
 
@@ -198,7 +218,7 @@ def grade_submission(
         if submission is None:
             outcomes.append(_missing(test, problem or "no submission"))
         else:
-            outcomes.append(grade_test(submission, test, rubric))
+            outcomes.append(grade_test(submission, test, rubric, child_user))
     result = StudentResult(
         student=student or (submission.stem if submission else "unknown"),
         submission=submission or Path(),

@@ -168,7 +168,7 @@ def results_json(result: StudentResult) -> dict[str, Any]:
             }
         )
     faults = [o for o in result.outcomes if o.status != "ok"]
-    head = f"{result.score:g} / {result.max_score:g} points on rubric {result.rubric.name}."
+    head = f"{_fmt(result.score)} / {_fmt(result.max_score)} points on rubric {result.rubric.name}."
     if result.problem:
         head += f" {result.problem}."
     elif faults:
@@ -194,7 +194,7 @@ def results_json(result: StudentResult) -> dict[str, Any]:
 def summary_text(result: StudentResult) -> str:
     """A short human-readable summary (what ``python -m eval.grade`` prints)."""
     lines = [
-        f"{result.student}: {result.score:g} / {result.max_score:g} points "
+        f"{result.student}: {_fmt(result.score)} / {_fmt(result.max_score)} points "
         f"(rubric {result.rubric.name}, {len(result.outcomes)} tests, {result.wall_s:.1f} s)"
     ]
     if result.problem:

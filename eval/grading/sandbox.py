@@ -73,6 +73,9 @@ class Limits:
     memory_mb: int = 2048
     output_bytes: int = 16_384
     fsize_mb: int = 64
+    #: Run the child as this user (the grader must be root): it can then neither signal nor
+    #: read the grading processes, nor read files that user cannot read. None: the grader's.
+    user: str | None = None
 
     @property
     def cpu(self) -> float:
@@ -190,6 +193,8 @@ def _from_error(msg: dict[str, Any], limits: Limits, n: int) -> tuple[str, str]:
         return "import_error", f"could not import the submission: {message}"
     if kind == "interface":
         return "interface_error", message
+    if kind == "harness":
+        return "crash", f"the harness could not start the submission: {message}"
     if kind == "memory":
         return (
             "memory_limit",
@@ -272,6 +277,12 @@ def run_in_child(
         "--fsize-mb",
         str(int(limits.fsize_mb)),
     ]
+    if limits.user:
+        import pwd
+
+        pw = pwd.getpwnam(limits.user)
+        os.chown(workdir, pw.pw_uid, pw.pw_gid)
+        cmd += ["--user", f"{pw.pw_uid}:{pw.pw_gid}"]
     t0 = time.monotonic()
     status, reason, tb = "ok", "", ""
     steps_done = 0
