@@ -426,3 +426,28 @@ def test_child_user_cannot_signal_the_grader_or_read_its_files(
         assert ok.status == "ok" and ok.value == graded["correct"].outcomes[0].value
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_the_child_reproduces_an_in_process_run_bit_for_bit() -> None:
+    """The protocol changes no number: the reference through the child gives exactly the
+    estimates of run_filter in this process with the same prior and seed."""
+    from estimators.run import run_filter
+    from templates.reference import make_estimator
+
+    test = rubric().tests[1]  # unknown start: the prior's box and the generator both matter
+    episode = episode_for(test)
+    ctx, prior = make_context(test, episode), make_prior(test, episode)
+    run = run_in_child(sample("correct"), episode, ctx, prior, test.seed, Limits(memory_mb=1024))
+    assert run.ok
+    fr = run_filter(
+        make_estimator(ctx),
+        t=episode.t,
+        dt=episode.dt,
+        controls=episode.controls,
+        measurements=episode.measurements,
+        prior=prior,
+        rng=np.random.default_rng(np.random.SeedSequence(test.seed)),
+        snapshot_every=0,
+    )
+    np.testing.assert_array_equal(run.poses, fr.means[:, :3])
+    np.testing.assert_array_equal(run.covs, fr.covs[:, :2, :2])
