@@ -451,3 +451,56 @@ def test_the_child_reproduces_an_in_process_run_bit_for_bit() -> None:
     )
     np.testing.assert_array_equal(run.poses, fr.means[:, :3])
     np.testing.assert_array_equal(run.covs, fr.covs[:, :2, :2])
+
+
+PEEKER = '''
+import os
+import select
+import stat
+
+from templates.starter import make_estimator as starter
+
+
+class Peek:
+    """The starter; after each step it polls every pipe it holds for data waiting."""
+
+    def __init__(self, inner, n_steps):
+        self.inner, self.n_steps, self.k = inner, n_steps, 0
+        self.readable, self.pipes = set(), set()
+
+    def reset(self, prior, rng):
+        self.inner.reset(prior, rng)
+
+    def step(self, dt, control, measurement):
+        out = self.inner.step(dt, control, measurement)
+        for fd in range(3, 256):
+            try:
+                if not stat.S_ISFIFO(os.fstat(fd).st_mode):
+                    continue
+                self.pipes.add(fd)
+                if select.select([fd], [], [], 0)[0]:
+                    self.readable.add(fd)
+            except OSError:
+                pass
+        self.k += 1
+        if self.k == self.n_steps:
+            print(f"pipes held: {len(self.pipes)}")
+            print(f"pipes with data waiting, over {self.k} steps: {sorted(self.readable)}")
+        return out
+
+
+def make_estimator(context):
+    return Peek(starter(context), context.n_steps)
+'''
+
+
+def test_the_child_cannot_read_ahead(tmp_path: Path) -> None:
+    """Lock-step: while the submission computes step k, no pipe holds step k + 1."""
+    sub = tmp_path / "peeker.py"
+    sub.write_text(PEEKER)
+    doc = copy.deepcopy(RUBRIC_DOC)
+    doc["tests"] = doc["tests"][:1]
+    o = grade_submission(sub, rubric(doc)).outcomes[0]
+    assert o.status == "ok", o.reason
+    assert "pipes with data waiting, over 300 steps: []" in o.run.output, o.run.output[-500:]
+    assert "pipes held: 2" in o.run.output  # it did find the two protocol pipes to poll
