@@ -124,7 +124,6 @@ def grade_job(cfg: DictConfig) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     from eval.grading import GradingError
-    from eval.grading.classreport import class_summary, write_class_outputs
     from eval.grading.grader import check_child_user, check_rubric, find_submissions
     from eval.grading.rubric import load_rubric
 
@@ -171,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
             f"out={out}",
             f"student_index=range(0,{len(students)})",
         ]
+        from eval.grading.classreport import class_summary, write_class_outputs
+
         failed = ""
         try:
             grade_job()

@@ -22,7 +22,7 @@ import numpy as np
 
 from datasets.atomic import atomic_write_text
 from datasets.types import Episode
-from eval import metrics, wiring
+from eval import metrics
 from eval.grading import GradingError
 from eval.grading.context import SubmissionContext
 from eval.grading.rubric import TRUTH_METRICS, Rubric, TestSpec
@@ -40,6 +40,8 @@ def episode_for(test: TestSpec) -> Episode:
     """The test's episode (built once per process and dataset config; deterministic)."""
     key = json.dumps(test.dataset, sort_keys=True, default=str)
     if key not in _EPISODES:
+        from eval import wiring  # imported here: it pulls in every estimator (filterpy, ...)
+
         try:
             episode = wiring.build_dataset(dict(test.dataset))
         except EstimationError as exc:
@@ -134,6 +136,8 @@ def make_context(test: TestSpec, episode: Episode) -> SubmissionContext:
 
 
 def make_prior(test: TestSpec, episode: Episode) -> Any:
+    from eval import wiring
+
     params: dict[str, Any] = {"kind": test.start}
     if test.start == "unknown":
         params["margin"] = test.start_margin
