@@ -66,8 +66,11 @@ def _positions(particles: FloatArray, state_space: StateSpace) -> FloatArray:
 
 
 def _check_radius(radius: float) -> float:
-    r = float(radius)
-    if not (np.isfinite(r) and r > 0):
+    try:
+        r = float(radius)
+    except (TypeError, ValueError):
+        r = float("nan")  # not a number: the clear error below
+    if isinstance(radius, bool) or not (np.isfinite(r) and r > 0):
         raise EstimationError(f"extractor.radius must be > 0 m, got {radius!r}")
     return r
 

@@ -8,6 +8,11 @@ from __future__ import annotations
 
 import sys
 
+if __name__ == "__main__":  # first: Ctrl-C during the imports below exits 130 too
+    from eval import interrupt
+
+    interrupt.install()
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
@@ -26,8 +31,11 @@ def main(cfg: DictConfig) -> float | None:
         print(f"error: config: {exc}".splitlines()[0], file=sys.stderr)
         sys.exit(2)
     assert isinstance(plain, dict)
+    from eval import interrupt
+
     try:
-        result = run(plain, out_dir)  # type: ignore[arg-type]
+        with interrupt.armed():
+            result = run(plain, out_dir)  # type: ignore[arg-type]
     except EstimationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(exc.exit_code)

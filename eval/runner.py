@@ -15,7 +15,7 @@ import pandas as pd
 
 from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
-from eval import metrics, wiring
+from eval import interrupt, metrics, wiring
 from eval.results import RunResult, save_run
 
 #: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
@@ -148,6 +148,12 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     rng = make_rng(cfg["seed"])
     output = cfg.get("output", {})
     bar, callback = _progress(episode.n_steps, output.get("progress", "auto"))
+
+    def on_step(k: int) -> None:
+        interrupt.check()  # Ctrl-C stops the run even if a library swallowed it
+        if callback is not None:
+            callback(k)
+
     try:
         fr = run_filter(
             estimator,
@@ -158,7 +164,7 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
             prior=prior,
             rng=rng,
             snapshot_every=int(output.get("snapshot_every", 50)),
-            progress=callback,
+            progress=on_step,
         )
     finally:
         if bar is not None:
@@ -173,6 +179,7 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
         plot_trajectory(result, out / "trajectory.png")
         plot_error(result, out / "error.png")
     m["wall_s"] = time.perf_counter() - t_start
+    interrupt.check()
     save_run(result, out)
     return result
 
