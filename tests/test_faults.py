@@ -185,3 +185,49 @@ def test_sigterm_is_not_swallowed(tmp_path: Path) -> None:
     assert proc.returncode == -signal.SIGTERM
     assert not (out / "metrics.json").exists()
     assert os.path.isdir(out)
+
+
+_SWALLOW = """
+import os, signal, sys
+from eval import interrupt
+interrupt.install()
+with interrupt.armed():
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C during, say, an import ...
+    except BaseException:
+        pass  # ... that a library swallows (a bare except)
+    print("still running", flush=True)
+    try:
+        interrupt.check()  # the runner's per-step check
+    except KeyboardInterrupt:
+        print("stopped by check", flush=True)
+        sys.exit(130)
+print("not stopped", flush=True)
+"""
+
+_UNARMED = """
+import os, signal
+from eval import interrupt
+interrupt.install()
+print("before", flush=True)
+os.kill(os.getpid(), signal.SIGINT)  # outside a run: leave at once
+print("after", flush=True)
+"""
+
+
+@pytest.mark.parametrize(
+    ("code", "stdout", "stderr"),
+    [(_SWALLOW, "still running\nstopped by check\n", ""), (_UNARMED, "before\n", "interrupted\n")],
+    ids=["swallowed-inside-a-run", "outside-a-run"],
+)
+def test_interrupt_handler(tmp_path: Path, code: str, stdout: str, stderr: str) -> None:
+    import subprocess
+    import sys
+
+    from clitools import cli_env
+
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=cli_env(), capture_output=True, text=True
+    )
+    assert proc.returncode == 130
+    assert proc.stdout == stdout and proc.stderr == stderr
