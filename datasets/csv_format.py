@@ -271,8 +271,9 @@ def write_csv(
         )
     sidecar = {
         "landmarks": scenario.landmarks.tolist(),
-        "expected_path": scenario.expected_path.tolist(),
         "start_pose": scenario.start_pose.tolist(),
     }
+    if scenario.expected_path is not None:
+        sidecar["expected_path"] = scenario.expected_path.tolist()
     atomic_write_text(p.with_suffix(".yaml"), yaml.safe_dump(sidecar, default_flow_style=None))
     atomic_write_text(p, buf.getvalue())

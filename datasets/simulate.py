@@ -122,6 +122,7 @@ def simulate_table(cfg: SimConfig, seed: int) -> tuple[dict[str, FloatArray], Sc
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))
     scenario = Scenario.seed()
     if cfg.side != 10.0:
+        assert scenario.expected_path is not None
         path = scenario.expected_path / 10.0 * cfg.side
         scenario = Scenario(
             landmarks=np.array([[cfg.side / 2, -cfg.side / 2]]),

@@ -33,30 +33,53 @@ class DatasetError(EstimationError):
 
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
-    """The map and the task: landmarks ``(L, 2)``, expected path ``(P, 2)``, start pose ``(3,)``."""
+    """The map and the task: landmarks ``(L, 2)``, expected path ``(P, 2)``, start pose ``(3,)``.
+
+    ``expected_path`` is optional (``None``: the dataset has no expected path, e.g. MRCLAM; then
+    ``path_rmse`` is null and the path is not drawn). ``landmark_ids`` names the landmarks (row
+    ``i`` of ``landmarks`` is subject ``landmark_ids[i]``). ``area`` ``(xmin, xmax, ymin, ymax)``
+    is where the robot may be, for an unknown start when there is no expected path.
+    """
 
     landmarks: FloatArray
-    expected_path: FloatArray
+    expected_path: FloatArray | None = None
     start_pose: FloatArray
     landmark_ids: tuple[int, ...] | None = None
+    area: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         lm = np.asarray(self.landmarks, dtype=np.float64).reshape(-1, 2)
-        path = np.asarray(self.expected_path, dtype=np.float64)
         start = np.asarray(self.start_pose, dtype=np.float64)
-        if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
-            raise DatasetError("expected_path must be a list of at least two [x, y] points")
+        checks: list[tuple[str, FloatArray]] = [("landmarks", lm), ("start_pose", start)]
+        if self.expected_path is not None:
+            path = np.asarray(self.expected_path, dtype=np.float64)
+            if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
+                raise DatasetError("expected_path must be a list of at least two [x, y] points")
+            checks.append(("expected_path", path))
+            object.__setattr__(self, "expected_path", path)
         if start.shape != (3,):
             raise DatasetError("start_pose must be [x, y, yaw]")
-        for name, arr in (("landmarks", lm), ("expected_path", path), ("start_pose", start)):
+        if self.landmark_ids is not None and len(self.landmark_ids) != len(lm):
+            raise DatasetError("landmark_ids must name every landmark")
+        if self.area is not None:
+            xmin, xmax, ymin, ymax = (float(v) for v in self.area)
+            if not (xmax > xmin and ymax > ymin):
+                raise DatasetError(f"area must be (xmin, xmax, ymin, ymax), got {self.area}")
+        for name, arr in checks:
             if not np.all(np.isfinite(arr)):
                 raise DatasetError(f"{name} must be finite numbers")
         object.__setattr__(self, "landmarks", lm)
-        object.__setattr__(self, "expected_path", path)
         object.__setattr__(self, "start_pose", start)
 
     @property
+    def has_expected_path(self) -> bool:
+        return self.expected_path is not None
+
+    @property
     def path_length(self) -> float:
+        """Length of the expected path (m); NaN when there is none."""
+        if self.expected_path is None:
+            return float("nan")
         return float(np.sum(np.hypot(*np.diff(self.expected_path, axis=0).T)))
 
     @classmethod
@@ -93,7 +116,8 @@ class Episode:
     nominal_dt : float
         The log's nominal step (the report's dt of eq. 2).
     first_yaw : float
-        The first compass reading (the unknown start takes its yaw from it).
+        The first compass reading (the unknown start takes its yaw from it); NaN when the
+        dataset has no compass (an unknown start then draws the yaw uniformly).
     kind : str
         The sensor suite: ``"pylon"`` (seed scenario) or another adapter's name.
     """

@@ -33,7 +33,8 @@ class Prior:
 
     ``kind="known"``: every particle at ``pose`` (Kalman filters use ``pose_std`` as the initial
     standard deviation). ``kind="unknown"``: positions uniform over ``box = (xmin, xmax, ymin,
-    ymax)``, yaw equal to ``pose[2]`` (the first compass reading) plus ``N(0, yaw_std^2)``.
+    ymax)``, yaw equal to ``pose[2]`` (the first compass reading) plus ``N(0, yaw_std^2)``, or
+    uniform over ``[-pi, pi)`` with ``yaw_uniform`` (datasets without a compass).
     """
 
     kind: Literal["known", "unknown"]
@@ -41,6 +42,7 @@ class Prior:
     pose_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
     box: tuple[float, float, float, float] | None = None
     yaw_std: float = 0.0
+    yaw_uniform: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in ("known", "unknown"):
@@ -62,7 +64,10 @@ class Prior:
         out = np.empty((n, 3))
         out[:, 0] = rng.uniform(xmin, xmax, n)
         out[:, 1] = rng.uniform(ymin, ymax, n)
-        out[:, 2] = self.pose[2] + self.yaw_std * rng.standard_normal(n)
+        if self.yaw_uniform:
+            out[:, 2] = rng.uniform(-np.pi, np.pi, n)
+        else:
+            out[:, 2] = self.pose[2] + self.yaw_std * rng.standard_normal(n)
         return out
 
     def mean_cov(self) -> tuple[FloatArray, FloatArray]:
@@ -75,7 +80,7 @@ class Prior:
         var = [
             (xmax - xmin) ** 2 / 12,
             (ymax - ymin) ** 2 / 12,
-            max(self.yaw_std, self.pose_std[2]) ** 2,
+            np.pi**2 / 3 if self.yaw_uniform else max(self.yaw_std, self.pose_std[2]) ** 2,
         ]
         return mean, np.diag(var)
 

@@ -92,3 +92,49 @@ def position_nees(estimates: FloatArray, covs: FloatArray, truth: FloatArray) ->
         vals[good] = np.sum(e[ok][good] * sol, axis=1)
         out[ok] = vals
     return out
+
+
+def time_fraction(mask: NDArray[np.bool_], t: FloatArray, valid: NDArray[np.bool_]) -> float:
+    """Fraction of the *time* (not of the steps) where ``mask`` holds, over the valid steps.
+
+    Step ``k`` stands for the interval ``[t_k, t_{k+1})`` (the estimate is held until the next
+    step; the last step gets the median interval), so irregular steps are weighted by duration.
+    NaN when no step is valid.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    if tt.size == 0:
+        return float("nan")
+    gaps = np.diff(tt)
+    last = float(np.median(gaps)) if gaps.size else 1.0
+    dur = np.concatenate([gaps, [last]])
+    v = np.asarray(valid, dtype=bool)
+    total = float(np.sum(dur[v]))
+    if total <= 0:
+        return float("nan")
+    return float(np.sum(dur[v & np.asarray(mask, dtype=bool)]) / total)
+
+
+def convergence_time(
+    errors: FloatArray, t: FloatArray, threshold: float = 0.5, hold: float = 10.0
+) -> float:
+    """First time (s since ``t[0]``) from which the error stays below ``threshold`` for ``hold`` s.
+
+    The error must be finite and below the threshold at every step in ``[tau, tau + hold]``
+    (and the run must last that long after ``tau``); NaN if it never converges.
+    """
+    e = np.asarray(errors, dtype=np.float64)
+    tt = np.asarray(t, dtype=np.float64)
+    bad = ~(np.isfinite(e) & (e < threshold))
+    n = len(e)
+    # next_bad[k]: index of the first bad step at or after k (n if none).
+    next_bad = np.full(n + 1, n)
+    for k in range(n - 1, -1, -1):
+        next_bad[k] = k if bad[k] else next_bad[k + 1]
+    for k in range(n):
+        if bad[k]:
+            continue
+        end = tt[next_bad[k]] if next_bad[k] < n else np.inf
+        last = tt[next_bad[k] - 1]
+        if end - tt[k] > hold or (next_bad[k] == n and last - tt[k] >= hold):
+            return float(tt[k] - tt[0])
+    return float("nan")

@@ -24,6 +24,16 @@ def _save(fig: plt.Figure, path: Path) -> None:
     tmp.replace(path)
 
 
+def _score(m: dict[str, object]) -> str:
+    """The headline score of a run for a title: path RMSE, else ATE RMSE."""
+    parts = []
+    for key, label in (("path_rmse", "path RMSE"), ("ate_rmse", "ATE RMSE")):
+        value = m.get(key)
+        if isinstance(value, int | float):
+            parts.append(f"{label} {value:.3f} m")
+    return ", ".join(parts) if parts else "no reference to score against"
+
+
 def covariance_ellipse(
     mean: np.ndarray, cov: np.ndarray, n_std: float = 2.0, **kw: object
 ) -> Ellipse:
@@ -69,8 +79,9 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
             label="2σ covariance (every 50 steps)" if i == 0 else None,
         )
         ax.add_patch(ell)
-    path_xy = a["expected_path"]
-    ax.plot(path_xy[:, 0], path_xy[:, 1], "k--", lw=1.2, label="expected path")
+    if "expected_path" in a:
+        path_xy = a["expected_path"]
+        ax.plot(path_xy[:, 0], path_xy[:, 1], "k--", lw=1.2, label="expected path")
     if "gps" in a and np.isfinite(a["gps"]).any():
         ax.plot(a["gps"][:, 0], a["gps"][:, 1], ".", color="tab:orange", ms=2, label="GPS")
     if "truth" in a and np.isfinite(a["truth"]).any():
@@ -87,7 +98,7 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
     title = f"{m['estimator']}"
     if m.get("particles"):
         title += f", {m['particles']} particles"
-    title += f", {m.get('start', '?')} start — path RMSE {m['path_rmse']:.3f} m"
+    title += f", {m.get('start', '?')} start — {_score(m)}"
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(
@@ -106,10 +117,16 @@ def plot_error(result: RunResult, path: Path) -> None:
     """Running RMSE (eq. 6) and per-step residuals over time."""
     s = result.steps
     fig, ax = plt.subplots(figsize=(8.0, 4.5))
-    ax.plot(s["t"], s["path_error"], ".", ms=2, color="tab:gray", label="path error per step")
-    ax.plot(
-        s["t"], s["running_rmse"], "-", color="tab:blue", lw=1.5, label="running path RMSE (eq. 6)"
-    )
+    if s["path_error"].notna().any():
+        ax.plot(s["t"], s["path_error"], ".", ms=2, color="tab:gray", label="path error per step")
+        ax.plot(
+            s["t"],
+            s["running_rmse"],
+            "-",
+            color="tab:blue",
+            lw=1.5,
+            label="running path RMSE (eq. 6)",
+        )
     if "ate_error" in s and s["ate_error"].notna().any():
         ax.plot(
             s["t"],
@@ -123,7 +140,7 @@ def plot_error(result: RunResult, path: Path) -> None:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("error [m]")
     m = result.metrics
-    ax.set_title(f"{m['estimator']}: path RMSE {m['path_rmse']:.3f} m", fontsize=10)
+    ax.set_title(f"{m['estimator']}: {_score(m)}", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()

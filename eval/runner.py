@@ -35,7 +35,10 @@ def summarize(
     """Metrics dict and the per-step table of a finished filter run."""
     ix, iy, iyaw = state_pose
     pose = fr.means[:, [ix, iy, iyaw]]
-    path_err = metrics.path_error(pose, episode.scenario.expected_path)
+    expected = episode.scenario.expected_path
+    path_err = (
+        metrics.path_error(pose, expected) if expected is not None else np.full(fr.n_steps, np.nan)
+    )
     has_truth = episode.has_truth
     truth = episode.truth if has_truth else None
     ate_err = metrics.ate(pose, truth) if truth is not None else np.full(fr.n_steps, np.nan)
@@ -54,6 +57,13 @@ def summarize(
     est_name = cfg["estimator"]["name"]
     is_pf = est_name in wiring.PARTICLE_ESTIMATORS
     ll = fr.log_likelihood[np.isfinite(fr.log_likelihood)]
+    n_rows = int(
+        sum(
+            len(m)
+            for m, ok in zip(episode.measurements, np.isfinite(fr.log_likelihood), strict=True)
+            if ok
+        )
+    )
     m: dict[str, Any] = {
         "estimator": est_name,
         "dataset": episode.name,
@@ -65,9 +75,17 @@ def summarize(
         "measurement": cfg["measurement"]["name"],
         "start": cfg["start"]["kind"],
         "seed": cfg["seed"],
-        "path_rmse": metrics.rmse(path_err),
+        "path_rmse": metrics.rmse(path_err) if expected is not None else None,
         "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,
         "heading_rmse": metrics.rmse(head_err) if truth is not None else None,
+        "converged_after_s": (
+            metrics.convergence_time(ate_err, fr.t) if truth is not None else None
+        ),
+        "ate_time_above_0_5m": (
+            metrics.time_fraction(ate_err > 0.5, fr.t, np.isfinite(ate_err))
+            if truth is not None
+            else None
+        ),
         "nees_mean": float(np.mean(finite_nees)) if finite_nees.size else None,
         "nees_in_bounds": (
             float(np.mean((finite_nees >= CHI2_2_LO) & (finite_nees <= CHI2_2_HI)))
@@ -75,6 +93,7 @@ def summarize(
             else None
         ),
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
+        "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
         "n_updates": int(fr.updated.sum()),
         "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
         "recoveries": int(fr.recovered.sum()),
@@ -111,9 +130,10 @@ def belief_arrays(episode: Episode, fr: FilterResult) -> dict[str, np.ndarray]:
         "t": fr.t,
         "means": fr.means,
         "covs": fr.covs,
-        "expected_path": episode.scenario.expected_path,
         "landmarks": episode.scenario.landmarks,
     }
+    if episode.scenario.expected_path is not None:
+        arrays["expected_path"] = episode.scenario.expected_path
     if episode.truth is not None:
         arrays["truth"] = episode.truth
     if episode.gps is not None:
@@ -182,9 +202,12 @@ def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:
     if m.get("particles"):
         what += f" ({m['particles']} particles, {m['resampler']}, {m['extractor']})"
     ate = "n/a (no ground truth)" if m["ate_rmse"] is None else f"{m['ate_rmse']:.4f} m"
+    path = "n/a (no expected path)" if m["path_rmse"] is None else f"{m['path_rmse']:.4f} m"
+    if m.get("heading_rmse") is not None:
+        ate += f" | heading RMSE {m['heading_rmse']:.4f} rad"
     return (
         f"{what}, {m['start']} start, seed {m['seed']} on {m['dataset']} ({m['n_steps']} steps)\n"
-        f"  path RMSE {m['path_rmse']:.4f} m | ATE RMSE {ate} | "
+        f"  path RMSE {path} | ATE RMSE {ate} | "
         f"filter time {m['runtime_s']:.2f} s\n"
         f"  outputs: {out_dir}"
     )

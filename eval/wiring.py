@@ -91,9 +91,39 @@ def _dataset_sim(params: dict[str, Any]) -> Episode:
     return simulate_episode(construct(SimConfig, p, "dataset (sim)"), seed=seed)
 
 
+def _dataset_e205(params: dict[str, Any]) -> Episode:
+    from datasets.e205 import load_e205
+
+    allowed = {"path", "time_base", "fixed_dt", "nominal_dt"}
+    unknown = sorted(set(params) - allowed)
+    if unknown:
+        raise ConfigError(f"dataset (e205): unknown key(s) {unknown}; valid: {sorted(allowed)}")
+    path = params.get("path")
+    if not path:
+        raise ConfigError("dataset (e205): set dataset.path=FILE (a raw *_filtered.csv lab log)")
+    opts = {k: params[k] for k in ("time_base", "fixed_dt", "nominal_dt") if k in params}
+    return load_e205(Path(path), **opts)
+
+
+def _dataset_mrclam(params: dict[str, Any]) -> Episode:
+    from datasets.mrclam import MrclamOptions, load_mrclam
+
+    p = dict(params)
+    root = p.pop("root", None)
+    if not root:
+        raise ConfigError("dataset (mrclam): set dataset.root=DIR (the MRCLAM_Dataset6 folder)")
+    robot = p.pop("robot", 1)
+    opts = construct(MrclamOptions, p, "dataset (mrclam)")
+    return load_mrclam(Path(root), robot=robot, options=opts)
+
+
+#: Dataset adapters: ``name -> builder(params) -> Episode`` (``params``: the ``dataset`` group
+#: without ``name``). To add a dataset, register a function here and add configs/dataset/NAME.yaml.
 DATASETS: dict[str, Callable[[dict[str, Any]], Episode]] = {
     "csv": _dataset_csv,
     "sim": _dataset_sim,
+    "e205": _dataset_e205,
+    "mrclam": _dataset_mrclam,
 }
 
 
@@ -108,6 +138,11 @@ def build_dataset(params: dict[str, Any]) -> Episode:
 def _motion_seed(params: dict[str, Any], episode: Episode) -> MotionModel:
     p = dict(params)
     if p.get("mean_speed") is None:
+        if not episode.scenario.has_expected_path:
+            raise ConfigError(
+                "motion (seed): eq. (2) needs an expected path; set motion.mean_speed "
+                "or use a motion model for this dataset (e.g. motion=unicycle)"
+            )
         p["mean_speed"] = seed_mean_speed(
             episode.scenario.path_length, episode.n_steps, episode.nominal_dt
         )
@@ -125,9 +160,37 @@ def _measurement_seed(
     return construct(SeedPylonMeasurement, p, "measurement (seed)", state_space=motion.state_space)
 
 
-MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {"seed": _motion_seed}
+def _motion_unicycle(params: dict[str, Any], episode: Episode) -> MotionModel:
+    from models.odometry import UnicycleOdometry
+
+    return construct(UnicycleOdometry, dict(params), "motion (unicycle)")
+
+
+def _measurement_range_bearing(
+    params: dict[str, Any], episode: Episode, motion: MotionModel
+) -> MeasurementModel:
+    from models.range_bearing import RangeBearingMeasurement
+
+    p = dict(params)
+    if p.get("landmarks") is None:
+        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in episode.scenario.landmarks)
+    else:
+        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in p["landmarks"])
+    return construct(
+        RangeBearingMeasurement,
+        p,
+        "measurement (range_bearing)",
+        state_space=motion.state_space,
+    )
+
+
+MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {
+    "seed": _motion_seed,
+    "unicycle": _motion_unicycle,
+}
 MEASUREMENTS: dict[str, Callable[[dict[str, Any], Episode, MotionModel], MeasurementModel]] = {
-    "seed": _measurement_seed
+    "seed": _measurement_seed,
+    "range_bearing": _measurement_range_bearing,
 }
 
 
@@ -176,7 +239,9 @@ PARTICLE_ESTIMATORS = {"pf"}
 
 def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
     """``start=known``: the scenario's start pose. ``start=unknown``: the expected path's
-    bounding box plus ``margin`` (m), yaw from the first compass reading."""
+    bounding box (or, without one, the scenario's ``area``, else the landmarks' bounding box)
+    plus ``margin`` (m), yaw from the first compass reading (uniform when the dataset has no
+    compass: ``first_yaw`` is NaN)."""
     p = dict(params)
     kind = p.pop("kind", None)
     if kind == "known":
@@ -197,10 +262,23 @@ def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
     yaw_std = float(p.get("yaw_std", 0.0))
     if margin < 0 or yaw_std < 0:
         raise ConfigError(f"start: margin and yaw_std must be >= 0, got {margin}, {yaw_std}")
-    path = episode.scenario.expected_path
-    lo, hi = path.min(axis=0) - margin, path.max(axis=0) + margin
-    pose = np.array([*(lo + hi) / 2, episode.first_yaw])
-    return Prior(kind="unknown", pose=pose, box=(lo[0], hi[0], lo[1], hi[1]), yaw_std=yaw_std)
+    sc = episode.scenario
+    if sc.expected_path is not None:
+        lo, hi = sc.expected_path.min(axis=0) - margin, sc.expected_path.max(axis=0) + margin
+    elif sc.area is not None:
+        lo = np.array([sc.area[0], sc.area[2]]) - margin
+        hi = np.array([sc.area[1], sc.area[3]]) + margin
+    else:
+        lo, hi = sc.landmarks.min(axis=0) - margin, sc.landmarks.max(axis=0) + margin
+    no_compass = not np.isfinite(episode.first_yaw)
+    pose = np.array([*(lo + hi) / 2, 0.0 if no_compass else episode.first_yaw])
+    return Prior(
+        kind="unknown",
+        pose=pose,
+        box=(lo[0], hi[0], lo[1], hi[1]),
+        yaw_std=yaw_std,
+        yaw_uniform=no_compass,
+    )
 
 
 def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:

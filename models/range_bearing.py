@@ -1,0 +1,155 @@
+"""Range and bearing to landmarks with known identities (MRCLAM's camera).
+
+Recommended import: ``from models.range_bearing import RangeBearingMeasurement``.
+
+A row is ``[landmark_index, range, bearing]`` (the index is the row of the landmark in the
+scenario's ``landmarks``; range in m, bearing in rad in the robot frame, CCW positive). For a pose
+``(x, y, yaw)`` and a landmark ``(lx, ly)``::
+
+    h(x) = ( sqrt(dx^2 + dy^2),  wrap(atan2(dy, dx) - yaw) ),   (dx, dy) = (lx - x, ly - y)
+
+    H = [[-dx/r,   -dy/r,    0],
+         [ dy/r^2, -dx/r^2, -1]]
+
+The bearing residual is wrapped. The likelihood is Gaussian with ``diag(sigma_range^2,
+sigma_bearing^2)``, made **robust** by a mixture with an outlier density (for the PF): per row
+``log((1 - eps) N(z; h(x), R) + eps u)``, with ``u`` uniform over ``[0, max_range] x [-pi, pi)``.
+A wrong row (a misread barcode, a reflection) then costs at most ``log(eps u)`` instead of
+wiping out the particles near the truth. For Kalman filters, :meth:`gate` tells which rows have
+a normalised innovation squared inside the chi-square gate (``gate_nis``, 2 dof) and so should be
+used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.base import LOG_2PI, POSE_SPACE, FloatArray, StateSpace
+from models.errors import ModelError
+from models.frames import wrap_angle
+
+
+@dataclass(frozen=True, kw_only=True)
+class RangeBearingMeasurement:
+    """Range-bearing to identified landmarks (see the module docstring).
+
+    Parameters
+    ----------
+    landmarks : (L, 2) array-like
+        Landmark positions, global frame, m.
+    sigma_range : float
+        m. It also absorbs the per-landmark range biases (about 0.1 m on MRCLAM).
+    sigma_bearing : float
+        rad.
+    outlier_prob : float
+        ``eps`` of the robust mixture (0 = plain Gaussian).
+    max_range : float
+        m, support of the outlier density.
+    gate_nis : float
+        Chi-square (2 dof) gate on the normalised innovation squared, for Kalman filters
+        (13.8 = 99.9 %).
+    """
+
+    landmarks: tuple[tuple[float, float], ...]
+    sigma_range: float = 0.15
+    sigma_bearing: float = 0.05
+    outlier_prob: float = 0.01
+    max_range: float = 10.0
+    gate_nis: float = 13.8
+    state_space: StateSpace = POSE_SPACE
+    dim: int = 2
+    angle_indices: tuple[int, ...] = (1,)
+
+    def __post_init__(self) -> None:
+        lm = np.asarray(self.landmarks, dtype=np.float64)
+        if lm.ndim != 2 or lm.shape[1] != 2 or lm.shape[0] < 1 or not np.all(np.isfinite(lm)):
+            raise ModelError("measurement.landmarks must be a list of finite [x, y]")
+        object.__setattr__(self, "_lm", lm)
+        for name in ("sigma_range", "sigma_bearing", "max_range", "gate_nis"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ModelError(f"measurement.{name} must be > 0, got {value}")
+        if not 0 <= self.outlier_prob < 1:
+            raise ModelError(f"measurement.outlier_prob must be in [0, 1), got {self.outlier_prob}")
+
+    @property
+    def landmark_array(self) -> FloatArray:
+        lm: FloatArray = object.__getattribute__(self, "_lm")
+        return lm
+
+    def _landmark(self, index: FloatArray) -> FloatArray:
+        idx = np.asarray(index, dtype=np.float64)
+        lm = self.landmark_array
+        i = idx.astype(np.int64)
+        if np.any(i != idx) or np.any(i < 0) or np.any(i >= len(lm)):
+            raise ModelError(f"range-bearing row: landmark index {idx} is not in 0..{len(lm) - 1}")
+        return lm[i]
+
+    def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
+        return np.broadcast_to(np.asarray(row, dtype=np.float64)[1:3], (len(states), 2))
+
+    def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, iyaw = self.state_space.pose_indices
+        lx, ly = self._landmark(np.asarray(row)[0])
+        dx = lx - states[:, ix]
+        dy = ly - states[:, iy]
+        return np.stack(
+            [np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - states[:, iyaw])], axis=-1
+        )
+
+    def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
+        ix, iy, iyaw = self.state_space.pose_indices
+        lx, ly = self._landmark(np.asarray(row)[0])
+        dx = lx - state[ix]
+        dy = ly - state[iy]
+        q = max(dx * dx + dy * dy, 1e-12)
+        r = np.sqrt(q)
+        h = np.zeros((2, self.state_space.dim))
+        h[0, ix], h[0, iy] = -dx / r, -dy / r
+        h[1, ix], h[1, iy], h[1, iyaw] = dy / q, -dx / q, -1.0
+        return h
+
+    def noise_cov(self, row: FloatArray) -> FloatArray:
+        return np.diag([self.sigma_range**2, self.sigma_bearing**2])
+
+    def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        r = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+        r = r.copy()
+        r[..., 1] = wrap_angle(r[..., 1])
+        return r
+
+    def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
+        """Robust log-likelihood summed over the ``(K, 3)`` rows, vectorised: ``(N,)``."""
+        states = np.asarray(states, dtype=np.float64)
+        z = np.atleast_2d(np.asarray(rows, dtype=np.float64))
+        if z.shape[0] == 0:
+            return np.zeros(states.shape[0])
+        ix, iy, iyaw = self.state_space.pose_indices
+        lm = self._landmark(z[:, 0])  # (K, 2)
+        dx = lm[None, :, 0] - states[:, ix, None]  # (N, K)
+        dy = lm[None, :, 1] - states[:, iy, None]
+        er = (z[None, :, 1] - np.hypot(dx, dy)) / self.sigma_range
+        eb = wrap_angle(z[None, :, 2] - np.arctan2(dy, dx) + states[:, iyaw, None])
+        eb = eb / self.sigma_bearing
+        log_norm = -LOG_2PI - np.log(self.sigma_range * self.sigma_bearing)
+        ll = log_norm - 0.5 * (er * er + eb * eb)
+        if self.outlier_prob > 0:
+            log_out = np.log(self.outlier_prob) - np.log(self.max_range * 2.0 * np.pi)
+            ll = np.logaddexp(np.log1p(-self.outlier_prob) + ll, log_out)
+        return np.asarray(np.sum(ll, axis=1))
+
+    def nis(self, row: FloatArray, mean: FloatArray, cov: FloatArray) -> float:
+        """Normalised innovation squared of one row at a Gaussian belief ``(mean, cov)``."""
+        m = np.asarray(mean, dtype=np.float64)
+        h = self.jacobian(m, row)
+        s = h @ np.asarray(cov) @ h.T + self.noise_cov(row)
+        r = self.residual(self.observed(row, m[None])[0], self.predict(m[None], row)[0])
+        return float(r @ np.linalg.solve(s, r))
+
+    def gate(self, rows: FloatArray, mean: FloatArray, cov: FloatArray) -> FloatArray:
+        """The rows whose NIS at ``(mean, cov)`` is inside ``gate_nis`` (Kalman filters)."""
+        z = np.atleast_2d(np.asarray(rows, dtype=np.float64))
+        keep = [self.nis(row, mean, cov) <= self.gate_nis for row in z]
+        return z[np.asarray(keep, dtype=bool)] if z.shape[0] else z
