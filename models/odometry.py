@@ -20,13 +20,15 @@ alpha_vw^2 |v dt|`` (white-noise densities plus terms that grow with the motion)
 additive over time, so cutting a segment in two does not change the noise: the model does not
 depend on the odometry rate. The errors are propagated linearly to the end of the step::
 
-    Sigma = sum_j var_d_j a_j a_j^T + var_w_j b_j b_j^T
-    a_j = (cos m_j, sin m_j, 0),  b_j = (-(y_K - ym_j), x_K - xm_j, 1)
+    Sigma = sum_j var_d_j a_j a_j^T + var_w_j (b_j b_j^T + c_j^2 / 12 n_j n_j^T)
+    a_j = (cos m_j, sin m_j, 0),  b_j = (-(y_K - ym_j), x_K - xm_j, 1),
+    n_j = (-sin m_j, cos m_j, 0)
 
-with ``m_j`` the segment's mid heading and ``(xm_j, ym_j)`` its mid point in the start frame
-(a turn error at segment ``j`` rotates everything after it). The PF samples
-``delta_i ~ N(delta, Sigma)``; the EKF/UKF use ``mean``, ``jacobian`` and ``noise_cov =
-G Sigma G^T`` with ``G = blockdiag(R(yaw), 1)``.
+with ``m_j`` the segment's mid heading, ``(xm_j, ym_j)`` its mid point in the start frame and
+``c_j`` its chord (a turn error at segment ``j`` rotates everything after it; the last term
+spreads it along the segment, so that splitting a segment leaves ``Sigma`` unchanged).
+The PF samples ``delta_i ~ N(delta, Sigma)``; the EKF/UKF use ``mean``, ``jacobian`` and
+``noise_cov = G Sigma G^T`` with ``G = blockdiag(R(yaw), 1)``.
 """
 
 from __future__ import annotations
@@ -70,7 +72,11 @@ def integrate_segments(
     xm = 0.5 * (px[:-1] + px[1:])
     ym = 0.5 * (py[:-1] + py[1:])
     b = np.column_stack([-(py[-1] - ym), px[-1] - xm, np.ones_like(xm)])
-    cov = (a * var_d[:, None]).T @ a + (b * var_w[:, None]).T @ b
+    perp = np.column_stack([-np.sin(mid), np.cos(mid), np.zeros_like(mid)])
+    spread = var_w * chord**2 / 12.0
+    cov = (
+        (a * var_d[:, None]).T @ a + (b * var_w[:, None]).T @ b + (perp * spread[:, None]).T @ perp
+    )
     return delta, 0.5 * (cov + cov.T)
 
 
@@ -155,9 +161,12 @@ class UnicycleOdometry:
             nx, ny = x + chord * c, y + chord * s
             var_d = sv2 * dt + av2 * abs(dd)
             var_w = sw2 * dt + aw2 * abs(dth) + avw2 * abs(dd)
-            dxx += var_d * c * c
-            dxy += var_d * c * s
-            dyy += var_d * s * s
+            # Along-track error, plus the spread of the turn error's lever arm along the segment
+            # (a turn error anywhere in the segment, not only at its middle: chord^2 / 12).
+            spread = var_w * chord * chord / 12.0
+            dxx += var_d * c * c + spread * s * s
+            dxy += (var_d - spread) * c * s
+            dyy += var_d * s * s + spread * c * c
             xm, ym = 0.5 * (x + nx), 0.5 * (y + ny)
             s0 += var_w
             sx += var_w * xm
