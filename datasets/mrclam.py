@@ -77,9 +77,19 @@ class MrclamOptions:
 
 
 def read_table(path: Path, ncols: int) -> FloatArray:
-    """A whitespace-separated numeric table with ``#`` comments, as ``(n, ncols)``."""
+    """A whitespace-separated numeric table with ``#`` comments, as ``(n, ncols)``.
+
+    The fast path is :func:`numpy.loadtxt`; if it fails or the shape is wrong, the file is
+    parsed again line by line to name the first bad line in a one-line error.
+    """
     if not path.exists():
         raise DatasetError(f"{path}: no such file (is dataset.root an MRCLAM dataset folder?)")
+    try:
+        fast = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2)
+        if fast.shape[0] > 0 and fast.shape[1] == ncols and np.all(np.isfinite(fast)):
+            return np.asarray(fast)
+    except (ValueError, OSError, UnicodeDecodeError):
+        pass
     rows: list[list[float]] = []
     try:
         text = path.read_text(encoding="ascii")

@@ -80,3 +80,27 @@ def check_covariance(p: FloatArray, what: str) -> None:
     """Raise :class:`FilterDivergence` if ``p`` has a non-finite entry."""
     if not np.all(np.isfinite(p)):
         raise FilterDivergence(f"{what}: the covariance is no longer finite (the filter diverged)")
+
+
+def within_gate(
+    measurement: MeasurementModel, row: FloatArray, x: FloatArray, p: FloatArray
+) -> bool:
+    """Whether a row passes the measurement model's chi-square gate at the belief ``(x, P)``.
+
+    Models that declare a ``gate_nis`` attribute (e.g. ``measurement=range_bearing``) gate the
+    Kalman filters' updates: a row whose linearised normalised innovation squared
+    ``y^T S^-1 y`` (``S = H P H^T + R``) exceeds ``gate_nis`` is an outlier and is skipped.
+    Models without one (or ``gate_nis: null``) accept every row.
+    """
+    gate = getattr(measurement, "gate_nis", None)
+    if gate is None:
+        return True
+    xs = np.asarray(x, dtype=np.float64).reshape(1, -1)
+    h = measurement.jacobian(xs[0], row)
+    s = h @ p @ h.T + measurement.noise_cov(row)
+    y = measurement.residual(measurement.observed(row, xs)[0], measurement.predict(xs, row)[0])
+    try:
+        nis = float(y @ np.linalg.solve(s, y))
+    except np.linalg.LinAlgError:
+        return False
+    return bool(nis <= float(gate))

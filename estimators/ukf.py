@@ -37,6 +37,7 @@ from estimators.gaussian import (
     lift_prior,
     measurement_mean,
     symmetrize,
+    within_gate,
     wrap_state,
 )
 from models.base import MeasurementModel, MotionModel, StateSpace
@@ -166,15 +167,21 @@ class UKF:
         self.predict(dt, control)
         rows = np.asarray(measurement, dtype=np.float64)
         log_lik = float("nan")
+        used = 0
         if len(rows):
             log_lik = 0.0
-            for k, row in enumerate(np.atleast_2d(rows)):
-                log_lik += self.update_row(row, redraw=k > 0)
+            for row in np.atleast_2d(rows):
+                if not within_gate(self.measurement, row, self.x, self.P):
+                    continue  # an outlier by the measurement model's gate (gate_nis)
+                log_lik += self.update_row(row, redraw=used > 0)
+                used += 1
+            if used == 0:
+                log_lik = float("nan")
         check_covariance(self.P, "ukf")
         return StepOutput(
             mean=self.x.copy(),
             cov=self.P.copy(),
-            updated=bool(len(rows)),
+            updated=used > 0,
             log_likelihood=log_lik,
         )
 

@@ -22,6 +22,7 @@ used.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,7 @@ class RangeBearingMeasurement:
         return lm
 
     def _landmark(self, index: FloatArray) -> FloatArray:
+        """Landmark positions ``(K, 2)`` of ``(K,)`` row indices (checked)."""
         idx = np.asarray(index, dtype=np.float64)
         lm = self.landmark_array
         i = idx.astype(np.int64)
@@ -87,12 +89,23 @@ class RangeBearingMeasurement:
             raise ModelError(f"range-bearing row: landmark index {idx} is not in 0..{len(lm) - 1}")
         return lm[i]
 
+    def _one_landmark(self, row: FloatArray) -> tuple[float, float]:
+        """The landmark of one row, as two floats (the Kalman filters' per-row fast path)."""
+        value = float(row[0])
+        i = int(value)
+        lm = self.landmark_array
+        if i != value or not 0 <= i < len(lm):
+            raise ModelError(
+                f"range-bearing row: landmark index {value} is not in 0..{len(lm) - 1}"
+            )
+        return float(lm[i, 0]), float(lm[i, 1])
+
     def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
         return np.broadcast_to(np.asarray(row, dtype=np.float64)[1:3], (len(states), 2))
 
     def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
         ix, iy, iyaw = self.state_space.pose_indices
-        lx, ly = self._landmark(np.asarray(row)[0])
+        lx, ly = self._one_landmark(row)
         dx = lx - states[:, ix]
         dy = ly - states[:, iy]
         return np.stack(
@@ -101,11 +114,11 @@ class RangeBearingMeasurement:
 
     def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
         ix, iy, iyaw = self.state_space.pose_indices
-        lx, ly = self._landmark(np.asarray(row)[0])
-        dx = lx - state[ix]
-        dy = ly - state[iy]
+        lx, ly = self._one_landmark(row)
+        dx = lx - float(state[ix])
+        dy = ly - float(state[iy])
         q = max(dx * dx + dy * dy, 1e-12)
-        r = np.sqrt(q)
+        r = math.sqrt(q)
         h = np.zeros((2, self.state_space.dim))
         h[0, ix], h[0, iy] = -dx / r, -dy / r
         h[1, ix], h[1, iy], h[1, iyaw] = dy / q, -dx / q, -1.0
