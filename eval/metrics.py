@@ -133,8 +133,8 @@ def convergence_time(
     for k in range(n):
         if bad[k]:
             continue
-        end = tt[next_bad[k]] if next_bad[k] < n else np.inf
-        last = tt[next_bad[k] - 1]
-        if end - tt[k] > hold or (next_bad[k] == n and last - tt[k] >= hold):
+        # Good until the next bad step, or until the last step if there is none.
+        end = tt[next_bad[k]] if next_bad[k] < n else tt[n - 1]
+        if end - tt[k] >= hold:
             return float(tt[k] - tt[0])
     return float("nan")

@@ -91,7 +91,11 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
         )
     cov_keys = sorted(k for k in a if k.startswith("snap_cov_"))
     covs = [np.asarray(a[k][:2, :2], dtype=np.float64) for k in cov_keys]
-    scale = ellipse_scale(covs, float(np.ptp(a["expected_path"], axis=0).max()))
+    # The map's extent: the expected path's, or the estimate's on datasets without one.
+    extent_xy = a["expected_path"] if "expected_path" in a else a["means"][:, :2]
+    extent = np.asarray(extent_xy, dtype=np.float64)
+    extent = extent[np.all(np.isfinite(extent), axis=1)]
+    scale = ellipse_scale(covs, float(np.ptp(extent, axis=0).max()) if len(extent) else 1.0)
     for i, (key, cov) in enumerate(zip(cov_keys, covs, strict=True)):
         step = key.removeprefix("snap_cov_")
         label = "2σ covariance" + (f" ×{scale:g}" if scale != 1 else "") + " (every 50 steps)"

@@ -194,3 +194,38 @@ def test_mrclam_robot3_outliers_are_absorbed(tmp_path: Path) -> None:
     ds = {"name": "mrclam", "root": str(shared_data(MRCLAM)), "robot": 3, "duration": 300.0}
     m = run(_cfg(ds, particles=300, **MRCLAM_PF), tmp_path).metrics
     assert m["ate_rmse"] <= 0.30 and m["recoveries"] == 0
+
+
+def test_cli_runs_every_estimator_on_mrclam_and_rejects_a_wrong_file(tmp_path: Path) -> None:
+    from test_cli import run_cli
+
+    root = shared_data(MRCLAM)
+    for est in ("pf", "ekf", "ukf"):
+        out = tmp_path / est
+        proc = run_cli(
+            "dataset=mrclam",
+            f"dataset.root={root}",
+            "dataset.duration=120",
+            "motion=unicycle",
+            "measurement=range_bearing",
+            "start=known",
+            f"estimator={est}",
+            "particles=200",
+            "output.plots=" + ("true" if est == "ekf" else "false"),
+            f"hydra.run.dir={out}",
+            cwd=tmp_path,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert "n/a (no expected path)" in proc.stdout
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["path_rmse"] is None and 0.0 < m["ate_rmse"] < 0.3
+    assert (tmp_path / "ekf" / "trajectory.png").stat().st_size > 10_000
+    proc = run_cli(
+        "dataset=e205",
+        f"dataset.path={root / 'Barcodes.dat'}",
+        f"hydra.run.dir={tmp_path / 'x'}",
+        cwd=tmp_path,
+    )
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1 and "E205" in lines[0], proc.stderr
+    assert not (tmp_path / "x" / "metrics.json").exists()
