@@ -92,7 +92,9 @@ class StepOutput:
     ``mean`` is the state estimate ``(d,)``; ``cov`` its covariance ``(d, d)`` (the weighted
     particle covariance for a PF); ``log_likelihood`` the predictive log-likelihood of this step's
     measurement (NaN when nothing was measured); ``ess`` the effective sample size before
-    resampling (NaN for Kalman filters); ``recovered`` whether a degenerate belief was repaired.
+    resampling (NaN for Kalman filters); ``recovered`` whether a degenerate belief was repaired;
+    ``nis``/``nis_dof`` the Kalman filters' normalised innovation squared (chi-square with
+    ``nis_dof`` degrees of freedom if the filter is consistent).
     """
 
     mean: FloatArray
@@ -102,6 +104,10 @@ class StepOutput:
     updated: bool = False
     log_likelihood: float = float("nan")
     recovered: bool = False
+    #: Normalised innovation squared of the step's update, summed over its rows (Kalman filters;
+    #: NaN otherwise), and its degrees of freedom (rows used x measurement dimension).
+    nis: float = float("nan")
+    nis_dof: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -104,3 +104,12 @@ def within_gate(
     except np.linalg.LinAlgError:
         return False
     return bool(nis <= float(gate))
+
+
+def nis_of(residual: FloatArray, s: FloatArray) -> float:
+    """``y^T S^-1 y`` of an innovation and its covariance (NaN if ``S`` is singular)."""
+    y = np.asarray(residual, dtype=np.float64).reshape(-1)
+    try:
+        return float(y @ np.linalg.solve(np.asarray(s, dtype=np.float64), y))
+    except np.linalg.LinAlgError:
+        return float("nan")

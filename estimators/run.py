@@ -34,6 +34,8 @@ class FilterResult:
     step_time: FloatArray  #: (T,) s of estimator time per step
     snapshots: dict[int, Snapshot] = field(default_factory=dict)  #: step -> belief for plots
     runtime_s: float = 0.0  #: total estimator time (s), excluding set-up and I/O
+    nis: FloatArray | None = None  #: (T,) NIS of the step's update (NaN: none / not a KF)
+    nis_dof: np.ndarray | None = None  #: (T,) int degrees of freedom of ``nis``
 
     @property
     def n_steps(self) -> int:
@@ -73,6 +75,8 @@ def run_filter(
     resampled = np.zeros(n, dtype=bool)
     updated = np.zeros(n, dtype=bool)
     recovered = np.zeros(n, dtype=bool)
+    nis = np.full(n, np.nan)
+    nis_dof = np.zeros(n, dtype=np.int64)
     snapshots: dict[int, Snapshot] = {}
     rows = [clean_rows(m) for m in measurements]
     start = time.perf_counter()
@@ -90,6 +94,8 @@ def run_filter(
         resampled[k] = out.resampled
         updated[k] = out.updated
         recovered[k] = out.recovered
+        nis[k] = getattr(out, "nis", np.nan)
+        nis_dof[k] = getattr(out, "nis_dof", 0)
         if snapshot_every > 0 and (k % snapshot_every == 0 or k == n - 1):
             snapshots[k] = estimator.snapshot()
         if progress is not None:
@@ -106,4 +112,6 @@ def run_filter(
         step_time=step_time,
         snapshots=snapshots,
         runtime_s=float(step_time.sum()),
+        nis=nis,
+        nis_dof=nis_dof,
     )

@@ -36,6 +36,7 @@ from estimators.gaussian import (
     gaussian_log_pdf,
     lift_prior,
     measurement_mean,
+    nis_of,
     symmetrize,
     within_gate,
     wrap_state,
@@ -168,12 +169,14 @@ class UKF:
         rows = np.asarray(measurement, dtype=np.float64)
         log_lik = float("nan")
         used = 0
+        nis = 0.0
         if len(rows):
             log_lik = 0.0
             for row in np.atleast_2d(rows):
                 if not within_gate(self.measurement, row, self.x, self.P):
                     continue  # an outlier by the measurement model's gate (gate_nis)
                 log_lik += self.update_row(row, redraw=used > 0)
+                nis += nis_of(np.asarray(self._kf.y), np.asarray(self._kf.S))
                 used += 1
             if used == 0:
                 log_lik = float("nan")
@@ -183,6 +186,8 @@ class UKF:
             cov=self.P.copy(),
             updated=used > 0,
             log_likelihood=log_lik,
+            nis=nis if used else float("nan"),
+            nis_dof=used * self.measurement.dim,
         )
 
     def snapshot(self) -> Snapshot:

@@ -29,6 +29,24 @@ def make_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed))
 
 
+def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
+    """Kalman filters' NIS: mean NIS per degree of freedom (1 if consistent) and the fraction of
+    updates inside the two-sided 95 % chi-square bounds (0.95 if consistent); null otherwise."""
+    if fr.nis is None or fr.nis_dof is None:
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+    ok = np.isfinite(fr.nis) & (fr.nis_dof > 0)
+    if not np.any(ok):
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+    from scipy.stats import chi2
+
+    nis, dof = fr.nis[ok], fr.nis_dof[ok]
+    inside = (nis >= chi2.ppf(0.025, dof)) & (nis <= chi2.ppf(0.975, dof))
+    return {
+        "nis_mean_per_dof": float(np.sum(nis) / np.sum(dof)),
+        "nis_in_bounds": float(np.mean(inside)),
+    }
+
+
 def summarize(
     cfg: dict[str, Any], episode: Episode, fr: FilterResult, state_pose: tuple[int, int, int]
 ) -> tuple[dict[str, Any], pd.DataFrame]:
@@ -93,6 +111,7 @@ def summarize(
             else None
         ),
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
+        **_nis_metrics(fr),
         "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
         "n_updates": int(fr.updated.sum()),
         "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
@@ -117,6 +136,7 @@ def summarize(
             "resampled": fr.resampled,
             "updated": fr.updated,
             "log_likelihood": fr.log_likelihood,
+            "nis": fr.nis if fr.nis is not None else np.full(fr.n_steps, np.nan),
             "recovered": fr.recovered,
             "step_time_ms": fr.step_time * 1e3,
         }

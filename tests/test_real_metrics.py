@@ -50,3 +50,26 @@ def test_pf_log_likelihood_is_the_predictive_density(rng: np.random.Generator) -
     out = pf.step(0.0, np.empty((0, 3)), rows)
     ll = meas.log_likelihood(rows, before)
     assert out.log_likelihood == pytest.approx(np.log(np.mean(np.exp(ll))))
+
+
+def test_ekf_reports_the_nis_of_its_update_and_gates_outliers() -> None:
+    from estimators.ekf import EKF
+
+    quiet = UnicycleOdometry(sigma_v=0.0, sigma_w=0.0, alpha_v=0.0, alpha_w=0.0, alpha_vw=0.0)
+    meas = RangeBearingMeasurement(landmarks=((3.0, 4.0),))
+    ekf = EKF(motion=quiet, measurement=meas)  # type: ignore[arg-type]
+    std = (0.1, 0.1, 0.03)
+    ekf.reset(Prior(kind="known", pose=np.zeros(3), pose_std=std), np.random.default_rng(0))
+    row = np.array([0.0, 5.1, np.arctan2(4, 3) + 0.02])
+    p = np.diag(np.square(std))
+    h = meas.jacobian(np.zeros(3), row)
+    s = h @ p @ h.T + meas.noise_cov(row)
+    y = np.array([0.1, 0.02])
+    out = ekf.step(0.0, np.empty((0, 3)), row[None])
+    assert out.nis == pytest.approx(float(y @ np.linalg.solve(s, y)), rel=1e-9)
+    assert out.nis_dof == 2 and out.updated
+    # A 3 m range error is far outside the 99.9 % gate: no update, no NIS.
+    ekf.reset(Prior(kind="known", pose=np.zeros(3), pose_std=std), np.random.default_rng(0))
+    out = ekf.step(0.0, np.empty((0, 3)), np.array([[0.0, 2.0, 0.9]]))
+    assert not out.updated and np.isnan(out.nis) and np.isnan(out.log_likelihood)
+    np.testing.assert_allclose(out.mean, np.zeros(3))
