@@ -9,13 +9,15 @@ median filter time (``run_filter``'s estimator time, no loading or I/O) of
 * the same PF on a *baseline* stream with one step per odometry segment (the reference
   implementation's design: a full particle update on every odometry event), in the same process,
 
-and the ratio. The machine may be shared: figures are noisy, the ratio less so.
+and the ratio. Wall and process CPU times are both printed: on a shared machine the wall time
+is noisy (other processes take the cores), the CPU time and the ratio much less so.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import time
 from pathlib import Path
 from typing import cast
 
@@ -65,8 +67,10 @@ def per_segment(ep: Episode) -> Episode:
     )
 
 
-def time_once(est: Estimator, ep: Episode, seed: int) -> float:
+def time_once(est: Estimator, ep: Episode, seed: int) -> tuple[float, float]:
+    """``(filter wall time, process CPU time)`` of one run, s."""
     prior = Prior(kind="known", pose=ep.scenario.start_pose, pose_std=(0.01, 0.01, 0.01))
+    cpu0 = time.process_time()
     fr = run_filter(
         est,
         t=ep.t,
@@ -77,7 +81,7 @@ def time_once(est: Estimator, ep: Episode, seed: int) -> float:
         rng=np.random.default_rng(seed),
         snapshot_every=0,
     )
-    return fr.runtime_s
+    return fr.runtime_s, time.process_time() - cpu0
 
 
 def main() -> None:
@@ -118,9 +122,14 @@ def main() -> None:
     )
     medians = {}
     for name, fn in rows.items():
-        times = [fn(s) for s in range(args.repeats)]
-        medians[name] = statistics.median(times)
-        print(f"  {name:38s} {medians[name]:7.3f} s  (min {min(times):.3f})")
+        runs = [fn(s) for s in range(args.repeats)]
+        wall = [r[0] for r in runs]
+        cpu = [r[1] for r in runs]
+        medians[name] = statistics.median(wall)
+        print(
+            f"  {name:38s} wall {medians[name]:7.3f} s (min {min(wall):.3f}), "
+            f"CPU {statistics.median(cpu):.3f} s"
+        )
     ratio = medians["pf, per odometry segment (baseline)"] / medians["pf, per measurement"]
     print(f"  speed-up of the per-measurement PF over the baseline: {ratio:.1f}x")
 
