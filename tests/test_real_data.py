@@ -229,3 +229,12 @@ def test_cli_runs_every_estimator_on_mrclam_and_rejects_a_wrong_file(tmp_path: P
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2 and len(lines) == 1 and "E205" in lines[0], proc.stderr
     assert not (tmp_path / "x" / "metrics.json").exists()
+
+
+def test_mrclam_robot1_unknown_start_converges(tmp_path: Path) -> None:
+    """N = 1000 from a uniform prior over the area and yaw: under 0.5 m for 10 s within 150 s
+    (seed 0; seeds 0-4 measured 5, 97, 3, 107 and 37 s)."""
+    ds = {"name": "mrclam", "root": str(shared_data(MRCLAM)), "robot": 1, "duration": 250.0}
+    cfg = _cfg(ds, **{**MRCLAM_PF, "start": {"kind": "unknown", "margin": 0.0, "yaw_std": 0.0}})
+    m = run(cfg, tmp_path).metrics
+    assert m["converged_after_s"] is not None and m["converged_after_s"] <= 150.0
