@@ -7,7 +7,7 @@ The files (see that folder's README): ``Barcodes.dat`` (subject -> barcode),
 w), ``RobotN_Measurement.dat`` (time, **barcode**, range, bearing) and
 ``RobotN_Groundtruth.dat`` (time, x, y, heading; Vicon). Whitespace separated, ``#`` comments.
 
-The :class:`~datasets.types.Episode` it makes (``kind="mrclam"``):
+The :class:`~datasets.types.Episode` it makes (``kind="odometry_range_bearing"``):
 
 * **steps** at the times of the landmark measurements (all rows of one camera frame in one
   step), plus a step whenever ``max_gap`` seconds pass without one (so the estimate is scored
@@ -43,6 +43,8 @@ from models.frames import wrap_angle
 ROBOTS = (1, 2, 3, 4, 5)
 FIRST_LANDMARK_SUBJECT = 6
 AREA_MARGIN = 1.0
+#: The sensor suite (``Episode.kind``): odometry segments as controls, range-bearing rows.
+ODOMETRY_RANGE_BEARING = "odometry_range_bearing"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -254,7 +256,7 @@ def load_mrclam(
         gps=None,
         nominal_dt=float(np.median(np.diff(odom[:, 0]))),
         first_yaw=float("nan"),
-        kind="mrclam",
+        kind=ODOMETRY_RANGE_BEARING,
         extras={
             "t0_unix": np.array([t_origin]),
             "n_dropped_rows": np.array([int((~kept).sum())]),

@@ -88,7 +88,7 @@ def test_e205_rejects_other_formats_with_one_line(tmp_path: Path, text: str, mes
 
 def test_mrclam_robot1_first_rows_barcodes_and_time_base() -> None:
     ep = load_mrclam(shared_data(MRCLAM), robot=1, options=MrclamOptions(duration=60.0))
-    assert ep.kind == "mrclam" and ep.scenario.expected_path is None
+    assert ep.kind == "odometry_range_bearing" and ep.scenario.expected_path is None
     assert ep.scenario.landmark_ids == tuple(range(6, 21))
     np.testing.assert_allclose(ep.scenario.landmarks[0], [0.58831396, -4.28264845])
     # Step 0: the first odometry time, 12.053 s after the first ground-truth time.
