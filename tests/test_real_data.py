@@ -238,3 +238,27 @@ def test_mrclam_robot1_unknown_start_converges(tmp_path: Path) -> None:
     cfg = _cfg(ds, **{**MRCLAM_PF, "start": {"kind": "unknown", "margin": 0.0, "yaw_std": 0.0}})
     m = run(cfg, tmp_path).metrics
     assert m["converged_after_s"] is not None and m["converged_after_s"] <= 150.0
+
+
+def test_lab3_ekf_reproduces_on_both_lab_logs(tmp_path: Path) -> None:
+    """experiment=lab3_ekf (issue 3's preset, spelled out): 0.20 m within 0.02 m on 16_59_7;
+    the independent re-implementation measured 0.2025 m and 0.230 m (deterministic)."""
+    expected = {RUN1: 0.2025, RUN2: 0.230}
+    for name, value in expected.items():
+        ds = {"name": "e205", "path": str(shared_data(E205, name))}
+        cfg = _cfg(
+            ds,
+            estimator={"name": "ekf"},
+            motion={
+                "name": "imu_accel",
+                "accel_var": [1.8373, 1.1991],
+                "yaw_var": 5.8709e-4,
+                "fixed_dt": 0.1,
+            },
+            measurement={"name": "seed", "sigma": 0.0075, "landmark": None},
+            start={"kind": "known", "pose_std": [1.0, 1.0, 1.0]},
+        )
+        m = run(cfg, tmp_path / name).metrics
+        assert m["path_rmse"] == pytest.approx(value, abs=1e-3)
+        # Truth-free: the NIS says this EKF is over-confident (lidar sigma 7.5 mm).
+        assert m["nis_mean_per_dof"] > 5.0
