@@ -19,6 +19,11 @@ What the loader makes of it (the same :class:`~datasets.types.Episode` as
 * one lidar row ``(1, 2)`` per step (the pylon in the lidar frame);
 * GPS projected equirectangularly about the first fix with ``R = 6.3781e6`` m (the labs'
   value): ``x = R (lon - lon0) cos(lat0)``, ``y = R (lat - lat0)`` (radians);
+* ``gps_lag`` (s, default 0: as logged) shifts the GPS earlier by that much. In both lab logs
+  the GPS trails the lidar: the RMS distance between the raw lidar inversion and the GPS is
+  3.6 m as logged and 1.03 m / 0.97 m when the GPS is read 7.25 s / 6.75 s later (runs 16_59_7
+  and 17_21_59, over the span both cover; the data README's "about 1 m off" holds only after
+  that shift);
 * no ground truth; the scenario is the seed's (pylon at (5, -5), the clockwise 10 m square
   from the origin, start at the origin facing east); ``nominal_dt`` (0.1 s, the log's rate) is
   the dt of eq. (2), so the seed motion model's ``V = 40 m / (rows x 0.1 s)`` as in the labs.
@@ -119,11 +124,14 @@ def load_e205(
     time_base: str = "stamps",
     fixed_dt: float = 0.1,
     nominal_dt: float = 0.1,
+    gps_lag: float = 0.0,
 ) -> Episode:
     """Load one raw E205 log into a seed-scenario :class:`Episode` (see the module docstring)."""
     p = Path(path)
     if time_base not in TIME_BASES:
         raise DatasetError(f"dataset.time_base must be one of {TIME_BASES}, got {time_base!r}")
+    if isinstance(gps_lag, bool) or not (isinstance(gps_lag, int | float) and gps_lag >= 0):
+        raise DatasetError(f"dataset.gps_lag must be a number >= 0 s, got {gps_lag!r}")
     for key, value in (("fixed_dt", fixed_dt), ("nominal_dt", nominal_dt)):
         if isinstance(value, bool) or not (isinstance(value, int | float) and value > 0):
             raise DatasetError(f"dataset.{key} must be a number > 0 s, got {value!r}")
@@ -137,6 +145,10 @@ def load_e205(
     else:
         t = np.arange(len(raw), dtype=np.float64) * float(fixed_dt)
     gps = gps_to_local(raw[:, 4], raw[:, 5])
+    if gps_lag > 0:
+        # The fix logged at t was taken at t - gps_lag: read it gps_lag later (the last fix is
+        # held at the end of the run).
+        gps = np.column_stack([np.interp(t + gps_lag, t, gps[:, i]) for i in range(2)])
     data = {
         "t": t,
         "yaw": compass_deg_to_yaw(raw[:, 6]),

@@ -95,6 +95,11 @@ def summarize(
         "seed": cfg["seed"],
         "path_rmse": metrics.rmse(path_err) if expected is not None else None,
         "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,
+        "gps_rmse": (
+            metrics.rmse(metrics.ate(pose, episode.gps))
+            if episode.gps is not None and np.isfinite(episode.gps).any()
+            else None
+        ),
         "heading_rmse": metrics.rmse(head_err) if truth is not None else None,
         "converged_after_s": (
             metrics.convergence_time(ate_err, fr.t) if truth is not None else None

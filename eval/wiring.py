@@ -96,14 +96,14 @@ def _dataset_sim(params: dict[str, Any]) -> Episode:
 def _dataset_e205(params: dict[str, Any]) -> Episode:
     from datasets.e205 import load_e205
 
-    allowed = {"path", "time_base", "fixed_dt", "nominal_dt"}
+    allowed = {"path", "time_base", "fixed_dt", "nominal_dt", "gps_lag"}
     unknown = sorted(set(params) - allowed)
     if unknown:
         raise ConfigError(f"dataset (e205): unknown key(s) {unknown}; valid: {sorted(allowed)}")
     path = params.get("path")
     if not path:
         raise ConfigError("dataset (e205): set dataset.path=FILE (a raw *_filtered.csv lab log)")
-    opts = {k: params[k] for k in ("time_base", "fixed_dt", "nominal_dt") if k in params}
+    opts = {k: params[k] for k in sorted(allowed - {"path"}) if k in params}
     return load_e205(Path(path), **opts)
 
 

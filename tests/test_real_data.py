@@ -262,3 +262,24 @@ def test_lab3_ekf_reproduces_on_both_lab_logs(tmp_path: Path) -> None:
         assert m["path_rmse"] == pytest.approx(value, abs=1e-3)
         # Truth-free: the NIS says this EKF is over-confident (lidar sigma 7.5 mm).
         assert m["nis_mean_per_dof"] > 5.0
+
+
+def test_e205_gps_trails_the_lidar_by_about_7_s() -> None:
+    """Measured quirk: the GPS fix logged at t was taken ~7 s earlier (gps_lag shifts it)."""
+    raw = load_e205(shared_data(E205, RUN1))
+    lagged = load_e205(shared_data(E205, RUN1), gps_lag=7.25)
+    assert raw.gps is not None and lagged.gps is not None
+    k = int(np.searchsorted(raw.t, 20.0))
+    j = int(np.searchsorted(raw.t, raw.t[k] + 7.25))
+    assert np.linalg.norm(lagged.gps[k] - raw.gps[j]) < 0.5  # read 7.25 s later (interpolated)
+    yaw = np.asarray(raw.controls)[:, 0]
+    inv = np.array([lidar_to_global(m[0], y) for m, y in zip(raw.measurements, yaw, strict=True)])
+    inv = raw.scenario.landmarks[0] - inv
+
+    def rms(gps: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.sum((inv - gps) ** 2, axis=1))))
+
+    # 1.13 m over the whole run (the last fix is held for the final 7 s), 3.6 m as logged.
+    assert rms(raw.gps) > 3.0 and rms(lagged.gps) < 1.2
+    with pytest.raises(DatasetError, match="gps_lag"):
+        load_e205(shared_data(E205, RUN1), gps_lag=-1.0)
