@@ -102,7 +102,7 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
         ax.plot(
             a["truth"][:, 0], a["truth"][:, 1], "-", color="tab:green", lw=1, label="ground truth"
         )
-    est = a["means"]
+    est = a["pose"] if "pose" in a else a["means"]  # older runs saved only the state
     ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=1.4, label=f"{m['estimator']} estimate")
     lm = a["landmarks"]
     ax.plot(lm[:, 0], lm[:, 1], "r^", ms=8, label="landmark")

@@ -105,12 +105,22 @@ def summarize(
     return m, steps
 
 
-def belief_arrays(episode: Episode, fr: FilterResult) -> dict[str, np.ndarray]:
-    """Arrays saved beside the metrics for plots and reports."""
+def belief_arrays(
+    episode: Episode, fr: FilterResult, pose_indices: tuple[int, int, int] = (0, 1, 2)
+) -> dict[str, np.ndarray]:
+    """Arrays saved beside the metrics for plots and reports.
+
+    ``means``/``covs`` are the full state; ``pose`` (T, 3) is ``[x, y, yaw]`` read through the
+    state space's ``pose_indices`` (also saved), and the belief snapshots are projected on the
+    pose: ``snap_particles_k`` (N, 3), or ``snap_mean_k`` (3,) and ``snap_cov_k`` (3, 3).
+    """
+    idx = list(pose_indices)
     arrays: dict[str, np.ndarray] = {
         "t": fr.t,
         "means": fr.means,
         "covs": fr.covs,
+        "pose": fr.means[:, idx],
+        "pose_indices": np.asarray(pose_indices, dtype=np.int64),
         "expected_path": episode.scenario.expected_path,
         "landmarks": episode.scenario.landmarks,
     }
@@ -120,10 +130,10 @@ def belief_arrays(episode: Episode, fr: FilterResult) -> dict[str, np.ndarray]:
         arrays["gps"] = episode.gps
     for k, snap in fr.snapshots.items():
         if snap.particles is not None:
-            arrays[f"snap_particles_{k:06d}"] = snap.particles
+            arrays[f"snap_particles_{k:06d}"] = np.asarray(snap.particles)[:, idx]
         elif snap.mean is not None and snap.cov is not None:
-            arrays[f"snap_mean_{k:06d}"] = snap.mean
-            arrays[f"snap_cov_{k:06d}"] = snap.cov
+            arrays[f"snap_mean_{k:06d}"] = np.asarray(snap.mean)[idx]
+            arrays[f"snap_cov_{k:06d}"] = np.asarray(snap.cov)[np.ix_(idx, idx)]
     return arrays
 
 
@@ -164,7 +174,11 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
             bar.close()
     m, steps = summarize(cfg, episode, fr, estimator.state_space.pose_indices)
     m["config"] = cfg
-    result = RunResult(metrics=m, steps=steps, arrays=belief_arrays(episode, fr))
+    result = RunResult(
+        metrics=m,
+        steps=steps,
+        arrays=belief_arrays(episode, fr, estimator.state_space.pose_indices),
+    )
     if output.get("plots", True):
         from eval.plots import plot_error, plot_trajectory
 

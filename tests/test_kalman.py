@@ -253,3 +253,75 @@ def test_ellipse_scale_is_round_and_only_magnifies_small_ellipses() -> None:
     assert ellipse_scale(tiny, 10.0) == 10.0  # 0.2 m >= 1.5% of 10 m
     assert ellipse_scale([np.eye(2)], 10.0) == 1.0
     assert ellipse_scale([], 10.0) == 1.0
+
+
+def test_nees_bounds_are_the_chi2_quantiles() -> None:
+    from scipy.stats import chi2
+
+    from eval.runner import CHI2_2_HI, CHI2_2_LO
+
+    assert chi2.ppf(0.025, 2) == pytest.approx(CHI2_2_LO, rel=1e-6)
+    assert chi2.ppf(0.975, 2) == pytest.approx(CHI2_2_HI, rel=1e-6)
+
+
+@pytest.mark.parametrize("cls", KALMAN)
+def test_filter_on_its_own_model_is_consistent(cls: type) -> None:
+    """Data drawn from the filter's own models: position NEES ~ chi2(2) (mean 2, ~95% inside).
+
+    2000 steps of the speed-state model driving around the pylon, lidar-frame measurements
+    with the model's noise. The bounds allow for the EKF's linearisation and the correlation of
+    successive NEES values (they are not independent draws).
+    """
+    from models.measurement import LidarFrameMeasurement
+    from models.motion import SpeedStateMotion
+
+    rng = np.random.default_rng(21)
+    motion = SpeedStateMotion(sigma_speed=0.3, sigma_yaw=0.02, sigma_pos=0.02)
+    meas = LidarFrameMeasurement(landmark=(5.0, -5.0), sigma=0.05, state_space=motion.state_space)
+    n, dt = 2000, 0.1
+    compass = np.cumsum(np.full(n, 0.01))  # a slow left turn, ~3 laps of a circle
+    truth = np.zeros((n, 4))
+    state = np.array([[0.0, 0.0, 0.0, 1.0]])
+    rows = []
+    for k in range(n):
+        state = motion.sample(state, np.array([compass[k], 0, 0]), dt, rng)
+        truth[k] = state[0]
+        rows.append(meas.predict(state, np.zeros(2)) + 0.05 * rng.standard_normal((1, 2)))
+    kf = cls(motion=motion, measurement=meas)
+    fr = run_filter(
+        kf,
+        t=np.arange(n) * dt,
+        dt=np.full(n, dt),
+        controls=[np.array([c, 0.0, 0.0]) for c in compass],
+        measurements=rows,
+        prior=Prior(kind="known", pose=truth[0, :3], pose_std=(0.05, 0.05, 0.02)),
+        rng=make_rng(0),
+    )
+    nees = metrics.position_nees(fr.means, fr.covs, truth)[100:]
+    from eval.runner import CHI2_2_HI, CHI2_2_LO
+
+    inside = np.mean((nees >= CHI2_2_LO) & (nees <= CHI2_2_HI))
+    assert 1.6 < np.mean(nees) < 2.5, np.mean(nees)
+    assert 0.9 < inside < 0.99, inside
+
+
+def test_runner_projects_beliefs_on_the_pose(tmp_path: Any) -> None:
+    from eval.results import load_run
+    from eval.runner import run as run_config
+
+    cfg = {
+        **kf_cfg("ekf"),
+        "motion": {"name": "imu_accel", "accel_var": [1.8373, 1.1991], "yaw_var": 5.8709e-4},
+        "dataset": {"name": "sim", "seed": 1, "n_steps": 250},
+        "start": {"kind": "known", "pose_std": [1.0, 1.0, 1.0]},
+        "seed": 0,
+        "output": {"plots": False, "snapshot_every": 50, "progress": False},
+    }
+    res = run_config(cfg, tmp_path)
+    a = load_run(tmp_path).arrays
+    assert a["means"].shape == (250, 7)
+    np.testing.assert_array_equal(a["pose_indices"], [1, 3, 5])
+    np.testing.assert_allclose(a["pose"], a["means"][:, [1, 3, 5]])
+    assert a["snap_mean_000050"].shape == (3,) and a["snap_cov_000050"].shape == (3, 3)
+    np.testing.assert_allclose(a["snap_cov_000050"][:2, :2], a["covs"][50][np.ix_([1, 3], [1, 3])])
+    assert res.metrics["nees_mean"] is not None

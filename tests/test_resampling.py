@@ -132,3 +132,39 @@ def test_unknown_name_lists_valid() -> None:
         EstimationError, match="valid: multinomial, residual, stratified, systematic"
     ):
         resampling.get("bogus")
+
+
+@pytest.mark.parametrize(
+    ("ours", "theirs"),
+    [
+        ("multinomial", "multinomial_resample"),
+        ("stratified", "stratified_resample"),
+        ("systematic", "systematic_resample"),
+    ],
+)
+def test_copy_count_distribution_matches_filterpy(ours: str, theirs: str) -> None:
+    """Same copy-count means (5 standard errors) and variances (within 15%) as filterpy's."""
+    import filterpy.monte_carlo as mc
+
+    w = np.array([0.02, 0.18, 0.3, 0.05, 0.25, 0.2])
+    n, reps = len(w), 6000
+    rng = np.random.default_rng(11)
+    a = np.array([np.bincount(resampling.get(ours)(rng, w, n), minlength=n) for _ in range(reps)])
+    np.random.seed(11)  # noqa: NPY002 - filterpy draws from the global RNG; only these tests do
+    fp = getattr(mc, theirs)
+    b = np.array([np.bincount(fp(w), minlength=n) for _ in range(reps)])
+    se = np.sqrt(n * w * (1 - w) / reps)
+    assert np.all(np.abs(a.mean(axis=0) - b.mean(axis=0)) <= 5 * np.sqrt(2) * se + 1e-12)
+    va, vb = a.var(axis=0).sum(), b.var(axis=0).sum()
+    assert abs(va - vb) <= 0.15 * vb, (va, vb)
+
+
+def test_residual_is_unbiased_where_filterpys_is_not() -> None:
+    """filterpy 2.0's residual_resample takes the residual as ``w - floor(N w)`` (it should be
+    ``N w - floor(N w)``), so particles with N w < 1 are never drawn; ours keeps N w_i."""
+    w = np.array([0.1, 0.25, 0.05, 0.6])
+    rng = np.random.default_rng(8)
+    ours = np.array([np.bincount(resampling.residual(rng, w, 4), minlength=4) for _ in range(8000)])
+    np.testing.assert_allclose(ours.mean(axis=0), 4 * w, atol=5 * np.sqrt(4 * 0.25 / 8000))
+    # The deterministic part: floor(N w) copies always.
+    assert np.all(ours >= np.floor(4 * w))
