@@ -77,16 +77,24 @@ def heading_error(estimates_yaw: FloatArray, truth_yaw: FloatArray) -> FloatArra
     return np.asarray(np.abs(wrap_angle(np.asarray(estimates_yaw) - np.asarray(truth_yaw))))
 
 
+#: Position covariances with an eigenvalue below this (m^2, a 1 µm standard deviation) are a
+#: point mass (a PF whose particles all sit on one spot): their NEES is undefined, not huge.
+MIN_NEES_VARIANCE = 1e-12
+
+
 def position_nees(estimates: FloatArray, covs: FloatArray, truth: FloatArray) -> FloatArray:
-    """Position NEES ``e^T P^-1 e`` per step over the ``(x, y)`` block; NaN where undefined."""
+    """Position NEES ``e^T P^-1 e`` per step over the ``(x, y)`` block; NaN where undefined.
+
+    Undefined: no truth, no covariance, or a (numerically) singular covariance whose smaller
+    eigenvalue is below :data:`MIN_NEES_VARIANCE`.
+    """
     e = np.asarray(estimates)[:, :2] - np.asarray(truth)[:, :2]
     p = np.asarray(covs)[:, :2, :2]
     out = np.full(e.shape[0], np.nan)
     ok = np.all(np.isfinite(e), axis=1) & np.all(np.isfinite(p), axis=(1, 2))
     if np.any(ok):
-        pk = p[ok] + np.eye(2) * 1e-12
-        det = np.linalg.det(pk)
-        good = det > 0
+        pk = 0.5 * (p[ok] + np.transpose(p[ok], (0, 2, 1)))
+        good = np.linalg.eigvalsh(pk)[:, 0] >= MIN_NEES_VARIANCE
         sol = np.linalg.solve(pk[good], e[ok][good][..., None])[..., 0]
         vals = np.full(int(ok.sum()), np.nan)
         vals[good] = np.sum(e[ok][good] * sol, axis=1)

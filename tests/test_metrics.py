@@ -59,3 +59,13 @@ def test_position_nees_hand_value() -> None:
     cov = np.array([[[4.0, 0.0], [0.0, 1.0]]])
     # e = (1, 2): 1/4 + 4/1 = 4.25
     np.testing.assert_allclose(metrics.position_nees(est, cov, truth), [4.25], rtol=1e-9)
+
+
+def test_position_nees_undefined_for_a_point_mass() -> None:
+    # A PF whose particles all sit on one spot has a zero covariance: NaN, not 1e12-scale.
+    est = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    truth = np.array([[0.001, 0.0], [0.001, 0.0], [0.0, 0.0]])
+    cov = np.array([np.zeros((2, 2)), np.diag([1e-4, 0.0]), np.eye(2)])
+    nees = metrics.position_nees(est, cov, truth)
+    assert np.isnan(nees[0]) and np.isnan(nees[1])
+    assert nees[2] == pytest.approx(1.0)

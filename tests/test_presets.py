@@ -39,10 +39,10 @@ def test_lab4_report_preset_is_the_default() -> None:
 
 
 def test_presets_can_be_overridden_on_the_command_line() -> None:
-    c = resolved("experiment=speed_lidar", "estimator=ukf", "start=known")
+    c = resolved("experiment=speed_lidar", "estimator=ukf", "start=unknown")
     assert c["estimator"]["name"] == "ukf" and c["estimator"]["alpha"] == 1.0
     assert c["motion"]["name"] == "speed_state" and c["measurement"]["name"] == "lidar_frame"
-    assert c["start"]["kind"] == "known"
+    assert c["start"]["kind"] == "unknown" and c["extractor"]["name"] == "mean"
 
 
 def test_unknown_preset_is_an_error() -> None:
