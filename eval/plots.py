@@ -92,7 +92,8 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
     cov_keys = sorted(k for k in a if k.startswith("snap_cov_"))
     covs = [np.asarray(a[k][:2, :2], dtype=np.float64) for k in cov_keys]
     # The map's extent: the expected path's, or the estimate's on datasets without one.
-    extent_xy = a["expected_path"] if "expected_path" in a else a["means"][:, :2]
+    est_xy = a["pose"] if "pose" in a else a["means"]
+    extent_xy = a["expected_path"] if "expected_path" in a else est_xy[:, :2]
     extent = np.asarray(extent_xy, dtype=np.float64)
     extent = extent[np.all(np.isfinite(extent), axis=1)]
     scale = ellipse_scale(covs, float(np.ptp(extent, axis=0).max()) if len(extent) else 1.0)
@@ -117,7 +118,7 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
         ax.plot(
             a["truth"][:, 0], a["truth"][:, 1], "-", color="tab:green", lw=1, label="ground truth"
         )
-    est = a["means"]
+    est = a["pose"] if "pose" in a else a["means"]  # older runs saved only the state
     ax.plot(est[:, 0], est[:, 1], "-", color="tab:blue", lw=1.4, label=f"{m['estimator']} estimate")
     lm = a["landmarks"]
     ax.plot(lm[:, 0], lm[:, 1], "r^", ms=8, label="landmark")
