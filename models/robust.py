@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -76,6 +76,13 @@ class RobustMeasurement:
             raise ModelError(f"likelihood.dof must be > 0, got {self.dof}")
 
     # -- the base model's geometry ------------------------------------------------------------
+
+    def __getattr__(self, name: str) -> Any:
+        # Anything else the base model declares (``gate_nis`` for the Kalman filters' gate,
+        # ``max_range``, ...) is the base model's.
+        if name.startswith("__") or name == "base":
+            raise AttributeError(name)
+        return getattr(object.__getattribute__(self, "base"), name)
 
     def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
         return self.base.observed(row, states)

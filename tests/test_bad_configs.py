@@ -56,7 +56,7 @@ BAD_VALUES: list[tuple[str, Any, list[str]]] = [
     ("extractor.name", "median", ["unknown extractor 'median'; valid:", "max_weight, mean"]),
     ("motion.name", "bicycle", ["unknown motion 'bicycle'; valid:", "seed"]),
     ("measurement.name", "camera", ["unknown measurement 'camera'; valid:", "seed"]),
-    ("dataset.name", "rosbag", ["unknown dataset 'rosbag'", "csv, sim"]),
+    ("dataset.name", "rosbag", ["unknown dataset 'rosbag'; valid:", "csv", "sim"]),
     ("likelihood.name", "cauchy", ["unknown likelihood 'cauchy'", "mixture, student_t"]),
     ("recovery.name", "pray", ["unknown recovery 'pray'", "augmented, none, respread"]),
     ("particles", 0, ["particles must be an integer in [1, 50,000,000]", "got 0"]),

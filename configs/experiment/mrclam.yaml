@@ -1,0 +1,17 @@
+# @package _global_
+# UTIAS MRCLAM dataset 6 (datasets/mrclam.py): unicycle odometry + range-bearing landmarks, known
+# start at the first ground-truth pose; the PF settings of the README's table (N = 1000,
+# systematic resampling when ESS < N/2, weighted-mean estimate).
+#   python -m eval experiment=mrclam dataset.robot=3 [estimator=ekf|ukf] [start=unknown]
+defaults:
+  - override /dataset: mrclam
+  - override /motion: unicycle
+  - override /measurement: range_bearing
+  - override /resampler: systematic
+  - override /extractor: mean
+  - override /start: known
+
+dataset:
+  root: ../shared/data/MRCLAM_Dataset6   # relative to where you run python -m eval
+particles: 1000
+resample_threshold: 0.5
