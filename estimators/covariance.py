@@ -58,9 +58,12 @@ def repair_covariance(
     if not np.isfinite(a).all():
         raise FilterDivergence(f"{what}: the covariance is no longer finite (the filter diverged)")
     sym = 0.5 * (a + a.T)
-    try:  # the fast path: a Cholesky factor exists, so it is positive definite
-        np.linalg.cholesky(sym)
-        return Repair(cov=sym, repaired=False, min_eigenvalue=float("nan"))
+    try:  # the fast path: a Cholesky factor exists, so it is positive definite ...
+        chol = np.linalg.cholesky(sym)
+        # ... and not numerically singular (L_ii^2 >= the smallest eigenvalue, so a tiny pivot
+        # means a tiny eigenvalue; the trace bounds the largest one).
+        if float(np.min(chol.diagonal())) ** 2 >= max(abs_floor, rel_floor * np.trace(sym)):
+            return Repair(cov=sym, repaired=False, min_eigenvalue=float("nan"))
     except np.linalg.LinAlgError:
         pass
     w, v = np.linalg.eigh(sym)

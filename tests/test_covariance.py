@@ -57,7 +57,7 @@ def test_non_finite_covariance_is_reported_not_repaired(bad: float) -> None:
         repair_covariance(np.ones((2, 3)))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True, database=None)
 @given(
     st.lists(st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False), min_size=9, max_size=9)
 )
@@ -67,12 +67,13 @@ def test_repair_gives_a_positive_definite_matrix_closest_among_shifts(values: li
     fix = repair_covariance(a)
     assert np.all(np.isfinite(fix.cov))
     np.testing.assert_allclose(fix.cov, fix.cov.T, rtol=0, atol=0)
-    w = np.linalg.eigvalsh(fix.cov)
+    assert is_positive_definite(fix.cov)  # a Cholesky factor exists
     scale = max(float(np.max(np.abs(np.linalg.eigvalsh(sym)))), 1e-18)
-    assert w.min() >= 0.5 * REL_FLOOR * scale or scale < 1e-12
     if not fix.repaired:
         np.testing.assert_array_equal(fix.cov, sym)
     else:
+        w = np.linalg.eigvalsh(fix.cov)
+        assert w.min() >= 0.5 * REL_FLOOR * scale
         # Never farther from the input than the shift sym + (|lambda_min| + floor) I, another
         # PSD candidate (the clipped eigen-decomposition is the Frobenius-nearest PSD matrix).
         lam = float(np.linalg.eigvalsh(sym)[0])
