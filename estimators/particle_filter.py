@@ -14,20 +14,95 @@ One step, for ``N`` particles ``(N, d)`` with normalised log-weights ``lw``:
 If every log-weight is ``-inf``/NaN (a measurement far from every particle) the filter does not
 divide by zero: the update is dropped, the weights stay as they were, and ``recovered`` is set
 on that step so the run counts it.
+
+Two implementations, one behaviour
+----------------------------------
+``compiled`` picks how a step is computed:
+
+* the **numpy path** calls the models' :meth:`~models.base.MotionModel.sample` and
+  :meth:`~models.base.MeasurementModel.log_likelihood` and the resampler/extractor callables:
+  any user-written model or part works;
+* the **compiled path** (:mod:`estimators._kernels`, numba) fuses the whole step for the built-in
+  parts: :class:`~models.motion.SeedMotion` with :class:`~models.measurement.SeedPylonMeasurement`
+  (exact types), the four resamplers of :mod:`estimators.resampling`, and the ``max_weight`` and
+  ``mean`` extractors. It draws its random numbers from per-chunk streams seeded from the run's
+  generator, so the same seed gives the same run whatever the number of threads; the numbers
+  differ from the numpy path's, so the two agree statistically (and exactly when fed the same
+  draws; see ``tests/test_compiled.py``).
+
+``compiled="auto"`` (default) uses the compiled path when every part is built-in, else numpy;
+``True`` insists (a clear error naming the part that has no kernel); ``False`` is numpy.
+:meth:`ParticleFilter.run_episode` runs many steps in one compiled call (what
+:func:`estimators.run.run_filter` uses); :meth:`step` stays the one-step interface.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from estimators import extraction, resampling
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
 from estimators.extraction import Extractor, max_weight
 from estimators.resampling import Resampler, multinomial
 from estimators.weights import ess, normalize
-from models.base import MeasurementModel, MotionModel, StateSpace
+from models.base import POSE_SPACE, MeasurementModel, MotionModel, StateSpace
 from models.errors import EstimationError
+from models.measurement import SeedPylonMeasurement
+from models.motion import CONTROL_YAW, SeedMotion
+
+#: Resamplers and extractors that have compiled kernels (by identity: a wrapped or user
+#: function takes the numpy path).
+COMPILED_RESAMPLERS: dict[Resampler, str] = {
+    resampling.multinomial: "multinomial",
+    resampling.stratified: "stratified",
+    resampling.systematic: "systematic",
+    resampling.residual: "residual",
+}
+COMPILED_EXTRACTORS: dict[Extractor, str] = {
+    extraction.max_weight: "max_weight",
+    extraction.mean: "mean",
+}
+_FLAG_RESAMPLED, _FLAG_UPDATED, _FLAG_RECOVERED = 1, 2, 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeArrays:
+    """Per-step outputs of :meth:`ParticleFilter.run_episode` (the fields of a FilterResult)."""
+
+    means: FloatArray
+    covs: FloatArray
+    ess: FloatArray
+    log_likelihood: FloatArray
+    resampled: np.ndarray
+    updated: np.ndarray
+    recovered: np.ndarray
+    step_time: FloatArray
+    snapshots: dict[int, Snapshot]
+
+
+def compiled_support(
+    motion: MotionModel, measurement: MeasurementModel, resampler: Any, extractor: Any
+) -> str | None:
+    """``None`` if the compiled path covers these parts, else the reason it does not."""
+    if type(motion) is not SeedMotion:
+        return f"motion model {type(motion).__name__} (kernels exist for SeedMotion)"
+    if type(measurement) is not SeedPylonMeasurement:
+        return (
+            f"measurement model {type(measurement).__name__} "
+            "(kernels exist for SeedPylonMeasurement)"
+        )
+    if motion.state_space != POSE_SPACE or measurement.state_space != POSE_SPACE:
+        return "state space other than [x, y, yaw]"
+    if resampler not in COMPILED_RESAMPLERS:
+        return f"resampler {getattr(resampler, '__name__', resampler)!r}"
+    if extractor not in COMPILED_EXTRACTORS:
+        return f"extractor {getattr(extractor, '__name__', extractor)!r}"
+    return None
 
 
 @dataclass(kw_only=True)
@@ -46,6 +121,9 @@ class ParticleFilter:
         ``(particles, weights, state_space) -> estimate`` (:mod:`estimators.extraction`).
     resample_threshold : float or None
         ``None``: resample after every update. Otherwise resample when ``ESS < threshold * N``.
+    compiled : True, False or "auto"
+        The compiled (numba) path for built-in parts, the numpy path, or the compiled path
+        whenever every part has a kernel (see the module docstring).
     """
 
     motion: MotionModel
@@ -54,10 +132,13 @@ class ParticleFilter:
     resampler: Resampler = multinomial
     extractor: Extractor = max_weight
     resample_threshold: float | None = None
+    compiled: bool | str = "auto"
     _particles: FloatArray = field(init=False, repr=False)
     _log_weights: FloatArray = field(init=False, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False)
     _last_weights: FloatArray = field(init=False, repr=False)
+    _use_compiled: bool = field(init=False, repr=False, default=False)
+    _cstate: dict[str, Any] = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.num_particles < 1:
@@ -66,6 +147,17 @@ class ParticleFilter:
             raise EstimationError(
                 f"resample_threshold must be in (0, 1] or null, got {self.resample_threshold}"
             )
+        if not (isinstance(self.compiled, bool) or self.compiled == "auto"):
+            raise EstimationError(f"compiled must be true, false or auto, got {self.compiled!r}")
+        reason = compiled_support(self.motion, self.measurement, self.resampler, self.extractor)
+        if self.compiled is True and reason is not None:
+            raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
+        self._use_compiled = self.compiled is not False and reason is None
+
+    @property
+    def uses_compiled(self) -> bool:
+        """Whether steps run on the compiled kernels."""
+        return self._use_compiled
 
     @property
     def state_space(self) -> StateSpace:
@@ -73,16 +165,76 @@ class ParticleFilter:
 
     @property
     def particles(self) -> FloatArray:
+        """The ``(N, d)`` particles (a copy on the compiled path)."""
+        if self._use_compiled:
+            return np.ascontiguousarray(self._cstate["P"][:3].T)
         return self._particles
+
+    # -- belief access shared by both paths (for recovery strategies) -----------------------
+
+    def belief(self) -> tuple[FloatArray, FloatArray]:
+        """Copies of the particles ``(N, d)`` and their normalised log-weights ``(N,)``."""
+        if not self._use_compiled:
+            return self._particles.copy(), self._log_weights.copy()
+        return self.particles, self._compiled_log_weights()
+
+    def set_belief(self, particles: FloatArray, log_weights: FloatArray) -> None:
+        """Replace the belief (both paths); log-weights are normalised here."""
+        p = np.asarray(particles, dtype=np.float64)
+        if p.shape != (self.num_particles, self.state_space.dim):
+            raise EstimationError(f"set_belief: particles must be {(self.num_particles, 3)}")
+        w, lse = normalize(np.asarray(log_weights, dtype=np.float64))
+        if not np.isfinite(lse):
+            w = np.full(self.num_particles, 1.0 / self.num_particles)
+        lw = np.log(np.maximum(w, np.finfo(float).tiny))
+        if not self._use_compiled:
+            self._particles = p.copy()
+            self._log_weights = lw
+            return
+        cs = self._cstate
+        cs["P"][:3] = p.T
+        cs["P"][3] = np.cos(p[:, 2])
+        cs["P"][4] = np.sin(p[:, 2])
+        cs["lw"][:] = lw
+        cs["uniform"] = False
+        cs["lw_off"] = 0.0
+
+    def _after_degenerate(self) -> None:
+        """Called after a step whose every log-weight was -inf/NaN (both paths), once the
+        update was dropped. The default keeps the previous weights; a recovery strategy
+        (issue 8) overrides it, using :meth:`belief` and :meth:`set_belief`."""
+
+    # -- Estimator interface -----------------------------------------------------------------
 
     def reset(self, prior: Prior, rng: np.random.Generator) -> None:
         n = self.num_particles
         self._rng = rng
-        self._particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
-        self._log_weights = np.full(n, -np.log(n))
+        particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         self._last_weights = np.full(n, 1.0 / n)
+        if not self._use_compiled:
+            self._particles = particles
+            self._log_weights = np.full(n, -np.log(n))
+            return
+        from estimators import _kernels as K
+
+        p = np.empty((5, n))
+        p[:3] = particles.T
+        p[3] = np.cos(particles[:, 2])
+        p[4] = np.sin(particles[:, 2])
+        n_chunks = (n + K.CHUNK - 1) // K.CHUNK
+        self._cstate = {
+            "P": p,
+            "Q": np.empty_like(p),
+            "lw": np.empty(n),
+            "cand": np.empty(n),
+            "uniform": True,
+            "lw_off": 0.0,
+            "streams": K.new_streams(rng, n_chunks + 1),
+        }
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
+        if self._use_compiled:
+            return self._step_compiled(dt, control, measurement)
         n = self.num_particles
         self._particles = self.motion.sample(self._particles, control, dt, self._rng)
         updated = recovered = False
@@ -97,6 +249,7 @@ class ParticleFilter:
                 updated = True
                 log_lik = lse
             else:
+                # Degenerate weights: drop the update (see _after_degenerate, issue 8).
                 recovered = True
                 w, _ = normalize(self._log_weights)
         else:
@@ -115,6 +268,8 @@ class ParticleFilter:
             self._particles = self._particles[ancestors]
             self._log_weights = np.full(n, -np.log(n))
             resampled = True
+        if recovered:
+            self._after_degenerate()
         return StepOutput(
             mean=estimate,
             cov=cov,
@@ -126,4 +281,176 @@ class ParticleFilter:
         )
 
     def snapshot(self) -> Snapshot:
+        if self._use_compiled:
+            return Snapshot(particles=self.particles, weights=np.exp(self._compiled_log_weights()))
         return Snapshot(particles=self._particles.copy(), weights=np.exp(self._log_weights))
+
+    # -- the compiled path -------------------------------------------------------------------
+
+    def _compiled_log_weights(self) -> FloatArray:
+        cs = self._cstate
+        n = self.num_particles
+        if cs["uniform"]:
+            return np.full(n, -np.log(n))
+        lw = np.maximum(cs["lw"] - cs["lw_off"], np.log(np.finfo(float).tiny))
+        return np.asarray(lw)
+
+    def _run_kernel(
+        self,
+        yaws: FloatArray,
+        dts: FloatArray,
+        row_data: FloatArray,
+        row_start: np.ndarray,
+        k0: int,
+        k1: int,
+        out: dict[str, np.ndarray],
+    ) -> int:
+        """Steps ``k0 .. k1-1`` in one compiled call; returns the next step to run."""
+        from estimators import _kernels as K
+
+        cs = self._cstate
+        mot = self.motion
+        meas = self.measurement
+        assert isinstance(mot, SeedMotion) and isinstance(meas, SeedPylonMeasurement)
+        n = self.num_particles
+        k, cs["P"], cs["Q"], cs["lw"], cs["cand"], cs["uniform"], cs["lw_off"] = K.episode(
+            cs["P"],
+            cs["Q"],
+            cs["lw"],
+            cs["cand"],
+            cs["uniform"],
+            float(cs["lw_off"]),
+            cs["streams"],
+            yaws,
+            dts,
+            row_data,
+            row_start,
+            k0,
+            k1,
+            2.0 * float(mot.mean_speed),
+            float(mot.sigma_yaw),
+            float(meas.landmark[0]),
+            float(meas.landmark[1]),
+            float(meas.sigma),
+            K.RESAMPLER_CODES[COMPILED_RESAMPLERS[self.resampler]],
+            K.EXTRACTOR_CODES[COMPILED_EXTRACTORS[self.extractor]],
+            0.0 if self.resample_threshold is None else float(self.resample_threshold),
+            n >= K.PARALLEL_MIN,
+            out["means"],
+            out["covs"],
+            out["ess"],
+            out["ll"],
+            out["flags"],
+            True,
+        )
+        return int(k)
+
+    @staticmethod
+    def _outputs(n_steps: int) -> dict[str, np.ndarray]:
+        return {
+            "means": np.full((n_steps, 3), np.nan),
+            "covs": np.full((n_steps, 3, 3), np.nan),
+            "ess": np.full(n_steps, np.nan),
+            "ll": np.full(n_steps, np.nan),
+            "flags": np.zeros(n_steps, dtype=np.int64),
+        }
+
+    def _step_compiled(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
+        rows = np.asarray(measurement, dtype=np.float64)
+        rows = rows.reshape(-1, 2) if rows.ndim < 2 else rows
+        rows = np.ascontiguousarray(rows[:, :2])
+        out = self._outputs(1)
+        self._run_kernel(
+            np.array([float(control[CONTROL_YAW])]),
+            np.array([float(dt)]),
+            rows,
+            np.array([0, rows.shape[0]], dtype=np.int64),
+            0,
+            1,
+            out,
+        )
+        flags = int(out["flags"][0])
+        if flags & _FLAG_RECOVERED:
+            self._after_degenerate()
+        return StepOutput(
+            mean=out["means"][0],
+            cov=out["covs"][0],
+            ess=float(out["ess"][0]),
+            resampled=bool(flags & _FLAG_RESAMPLED),
+            updated=bool(flags & _FLAG_UPDATED),
+            log_likelihood=float(out["ll"][0]),
+            recovered=bool(flags & _FLAG_RECOVERED),
+        )
+
+    def run_episode(
+        self,
+        *,
+        dt: FloatArray,
+        controls: Sequence[FloatArray] | FloatArray,
+        rows: Sequence[FloatArray],
+        snapshot_every: int = 50,
+        progress: Callable[[int], None] | None = None,
+    ) -> EpisodeArrays | None:
+        """All steps in as few compiled calls as possible (after :meth:`reset`).
+
+        Returns the per-step arrays of :func:`estimators.run.run_filter` (snapshots after the
+        same steps), or ``None`` when this filter runs on the numpy path (the caller then
+        steps it one step at a time). ``rows`` are the cleaned ``(K, r)`` measurement rows.
+        The kernel returns at each snapshot step and after each degenerate step (so
+        :meth:`_after_degenerate` runs); ``step_time`` spreads each call's time evenly over
+        its steps.
+        """
+        if not self._use_compiled:
+            return None
+        n_steps = len(dt)
+        try:
+            ctrl = np.asarray(controls, dtype=np.float64)
+        except ValueError:
+            return None
+        if ctrl.ndim != 2 or ctrl.shape[0] != n_steps:
+            return None
+        t_prep = time.perf_counter()
+        yaws = np.ascontiguousarray(ctrl[:, CONTROL_YAW])
+        dts = np.ascontiguousarray(np.asarray(dt, dtype=np.float64))
+        counts = np.array([len(r) for r in rows], dtype=np.int64)
+        row_start = np.zeros(n_steps + 1, dtype=np.int64)
+        np.cumsum(counts, out=row_start[1:])
+        nonempty = [np.asarray(r, dtype=np.float64)[:, :2] for r in rows if len(r)]
+        row_data = np.ascontiguousarray(np.concatenate(nonempty)) if nonempty else np.zeros((0, 2))
+        out = self._outputs(n_steps)
+        step_time = np.zeros(n_steps)
+        snapshots: dict[int, Snapshot] = {}
+        k = 0
+        prep = time.perf_counter() - t_prep
+        while k < n_steps:
+            if snapshot_every > 0:
+                nxt = min(((k // snapshot_every) + 1) * snapshot_every, n_steps - 1)
+                k1 = k + 1 if k % snapshot_every == 0 else nxt + 1
+                k1 = min(k1, n_steps)
+            else:
+                k1 = n_steps
+            t0 = time.perf_counter()
+            k_next = self._run_kernel(yaws, dts, row_data, row_start, k, k1, out)
+            if out["flags"][k_next - 1] & _FLAG_RECOVERED:
+                self._after_degenerate()
+            step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
+            prep = 0.0
+            last = k_next - 1
+            if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
+                snapshots[last] = self.snapshot()
+            if progress is not None:
+                for j in range(k, k_next):
+                    progress(j)
+            k = k_next
+        flags = out["flags"]
+        return EpisodeArrays(
+            means=out["means"],
+            covs=out["covs"],
+            ess=out["ess"],
+            log_likelihood=out["ll"],
+            resampled=(flags & _FLAG_RESAMPLED) != 0,
+            updated=(flags & _FLAG_UPDATED) != 0,
+            recovered=(flags & _FLAG_RECOVERED) != 0,
+            step_time=step_time,
+            snapshots=snapshots,
+        )

@@ -6,6 +6,10 @@ Recommended import: ``from estimators.run import run_filter, FilterResult``.
 controls, measurement rows), an :class:`~estimators.base.Estimator`, a prior and a generator,
 and returns a typed :class:`FilterResult`. Missed measurements (rows with NaN) are dropped before
 the estimator sees them, so every estimator skips the update the same way.
+
+An estimator that offers ``run_episode(dt=, controls=, rows=, snapshot_every=, progress=)``
+(the compiled particle filter) runs all steps in a few calls instead of one Python call per
+step; it returns the same per-step arrays, or ``None`` to fall back to the step loop.
 """
 
 from __future__ import annotations
@@ -61,8 +65,13 @@ def run_filter(
     rng: np.random.Generator,
     snapshot_every: int = 50,
     progress: Callable[[int], None] | None = None,
+    whole_episode: bool = True,
 ) -> FilterResult:
-    """Run ``estimator`` over the steps; snapshot the belief every ``snapshot_every`` steps."""
+    """Run ``estimator`` over the steps; snapshot the belief every ``snapshot_every`` steps.
+
+    ``whole_episode=False`` forces one ``step`` call per step even where the estimator has a
+    whole-episode fast path (the results are the same; tests compare the two).
+    """
     n = len(t)
     d = estimator.state_space.dim
     means = np.full((n, d), np.nan)
@@ -78,7 +87,19 @@ def run_filter(
     start = time.perf_counter()
     estimator.reset(prior, rng)
     step_time[0] = time.perf_counter() - start
-    for k in range(n):
+    fast = getattr(estimator, "run_episode", None) if whole_episode else None
+    episode = (
+        fast(dt=dt, controls=controls, rows=rows, snapshot_every=snapshot_every, progress=progress)
+        if callable(fast)
+        else None
+    )
+    if episode is not None:
+        means, covs, ess = episode.means, episode.covs, episode.ess
+        log_lik = episode.log_likelihood
+        resampled, updated, recovered = episode.resampled, episode.updated, episode.recovered
+        step_time += episode.step_time
+        snapshots = episode.snapshots
+    for k in range(n if episode is None else 0):
         t0 = time.perf_counter()
         out = estimator.step(float(dt[k]), controls[k], rows[k])
         step_time[k] += time.perf_counter() - t0

@@ -148,9 +148,12 @@ class Parts:
 
 
 def _estimator_pf(parts: Parts) -> Estimator:
-    unknown = sorted(set(parts.options))
+    unknown = sorted(set(parts.options) - {"compiled"})
     if unknown:
-        raise ConfigError(f"estimator (pf): unknown key(s) {unknown}")
+        raise ConfigError(f"estimator (pf): unknown key(s) {unknown}; valid: ['compiled']")
+    compiled = parts.options.get("compiled", "auto")
+    if not (isinstance(compiled, bool) or compiled == "auto"):
+        raise ConfigError(f"estimator.compiled must be true, false or auto, got {compiled!r}")
     try:
         resampler = resampling.get(parts.resampler)
         extractor = extraction.get(parts.extractor)
@@ -164,6 +167,7 @@ def _estimator_pf(parts: Parts) -> Estimator:
             resampler=resampler,
             extractor=extractor,
             resample_threshold=parts.resample_threshold,
+            compiled=compiled,
         )
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
