@@ -69,7 +69,7 @@ _U11 = np.uint64(11)
 
 
 def _jit(fn):
-    return nb.njit(cache=True, fastmath=_FM)(fn)
+    return nb.njit(cache=True, fastmath=_FM, error_model="numpy")(fn)
 
 
 def _jit_pair(fn):
@@ -83,8 +83,8 @@ def _jit_pair(fn):
     par.__qualname__ = fn.__qualname__ + "_parallel"
     par.__doc__ = fn.__doc__
     return (
-        nb.njit(cache=True, fastmath=_FM)(fn),
-        nb.njit(cache=True, fastmath=_FM, parallel=True)(par),
+        nb.njit(cache=True, fastmath=_FM, error_model="numpy")(fn),
+        nb.njit(cache=True, fastmath=_FM, error_model="numpy", parallel=True)(par),
     )
 
 
@@ -376,7 +376,7 @@ def residual_counts(w, m):
 NSUM = 15
 
 
-@nb.njit(inline="always", fastmath=_FM)
+@nb.njit(inline="always", fastmath=_FM, error_model="numpy")
 def _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yref, sums, argmax, c):
     cm = -np.inf
     for i in range(lo, hi):
