@@ -1,0 +1,583 @@
+"""``python -m eval.bench``: this project's PF (compiled and numpy paths) beside its peers.
+
+The scenario is the seed scenario of the report on the bundled default dataset (1010 steps,
+ground truth): seed motion and measurement models, unknown start (uniform over the expected
+path's box plus 1 m), systematic resampling after every update, weighted-mean estimate. Every
+implementation runs exactly that filter:
+
+* ``compiled``: :class:`~estimators.particle_filter.ParticleFilter` on the numba kernels
+  (``compiled=true``, whole-episode fast path of :func:`~estimators.run.run_filter`);
+* ``numpy``: the same class with ``compiled=false`` (the baseline of the ratio column);
+* ``filterpy``: a plain numpy loop over our numpy models with
+  ``filterpy.monte_carlo.systematic_resample``;
+* ``pfilter``: ``pfilter.ParticleFilter`` (its own systematic resampler, linear weights);
+* ``particles``: Chopin's ``particles`` bootstrap SMC (a ``FeynmanKac`` model over our numpy
+  models, ``resampling="systematic"``, ``ESSrmin=1``).
+
+Peers that are not installed are skipped (``pip install -e '.[bench]'``).
+
+Timing: one process; the (implementation, N) runs are interleaved within each repeat, and the
+table gives the median and min-max over repeats of particle-steps per second of *filter time*
+(:attr:`FilterResult.runtime_s` or the peer's loop, excluding set-up and I/O). The JIT
+warm-up (numba compile, or loading its on-disk cache) is timed separately and excluded. A run
+whose probe says it would take longer than ``--max-run-seconds`` runs only the first steps
+(the ``steps`` column; its ATE is then over those steps). Peak RSS is measured per
+configuration in a fresh child process (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` after
+one run; the import-only baseline of such a process is printed below the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from datasets import DEFAULT_DATASET
+from datasets.csv_format import load_csv
+from datasets.types import Episode
+from estimators import extraction, resampling
+from estimators.base import Prior
+from estimators.particle_filter import ParticleFilter
+from estimators.run import clean_rows, run_filter
+from estimators.weights import normalize
+from eval import wiring
+from models.base import MeasurementModel, MotionModel
+from models.frames import global_to_lidar
+from models.measurement import SeedPylonMeasurement
+from models.motion import SeedMotion
+
+IMPLEMENTATIONS = ("compiled", "numpy", "filterpy", "pfilter", "particles")
+SIZES = (1_000, 10_000, 100_000, 1_000_000)
+CSV_COLUMNS = (
+    "implementation",
+    "particles",
+    "steps",
+    "repeats",
+    "rate_median",
+    "rate_min",
+    "rate_max",
+    "ratio_to_numpy",
+    "filter_s_median",
+    "whole_run_s",
+    "peak_rss_mb",
+    "ate_m",
+    "note",
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The seed scenario's episode, models and prior (shared by every implementation)."""
+
+    episode: Episode
+    motion: MotionModel
+    measurement: MeasurementModel
+    landmark: np.ndarray
+    sigma: float
+    prior: Prior
+    rows: list[np.ndarray]
+    truth: np.ndarray
+
+    @property
+    def n_steps(self) -> int:
+        return self.episode.n_steps
+
+
+def seed_scenario() -> Scenario:
+    ep = load_csv(DEFAULT_DATASET)
+    cfg: dict[str, Any] = {
+        "estimator": {"name": "pf", "compiled": False},
+        "motion": {"name": "seed", "sigma_yaw": 0.024, "mean_speed": None},
+        "measurement": {"name": "seed", "sigma": 0.1, "landmark": None},
+        "particles": 10,
+        "resample_threshold": None,
+        "resampler": {"name": "systematic"},
+        "extractor": {"name": "mean"},
+    }
+    pf = wiring.build_estimator(cfg, ep)
+    assert isinstance(pf, ParticleFilter)
+    assert isinstance(pf.motion, SeedMotion)
+    assert isinstance(pf.measurement, SeedPylonMeasurement)
+    assert ep.truth is not None
+    return Scenario(
+        episode=ep,
+        motion=pf.motion,
+        measurement=pf.measurement,
+        landmark=np.asarray(pf.measurement.landmark, dtype=np.float64),
+        sigma=float(pf.measurement.sigma),
+        prior=wiring.build_prior({"kind": "unknown"}, ep),
+        rows=[clean_rows(m) for m in ep.measurements],
+        truth=np.asarray(ep.truth),
+    )
+
+
+def ate(means: np.ndarray, truth: np.ndarray) -> float:
+    k = len(means)
+    return float(np.sqrt(np.mean(np.sum((means[:, :2] - truth[:k, :2]) ** 2, axis=1))))
+
+
+# -- the implementations: (scenario, N, seed, steps) -> (means (steps, >=2), filter seconds) ---
+
+Runner = Callable[[Scenario, int, int, int], tuple[np.ndarray, float]]
+
+
+def _ours(compiled: bool) -> Runner:
+    def run(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
+        pf = ParticleFilter(
+            motion=sc.motion,
+            measurement=sc.measurement,
+            num_particles=n,
+            resampler=resampling.systematic,
+            extractor=extraction.mean,
+            compiled=compiled,
+        )
+        ep = sc.episode
+        fr = run_filter(
+            pf,
+            t=ep.t[:steps],
+            dt=ep.dt[:steps],
+            controls=ep.controls[:steps],
+            measurements=ep.measurements[:steps],
+            prior=sc.prior,
+            rng=np.random.default_rng(seed),
+            snapshot_every=0,
+        )
+        return fr.means, fr.runtime_s
+
+    return run
+
+
+def run_filterpy(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
+    from filterpy.monte_carlo import systematic_resample
+
+    rng = np.random.default_rng(seed)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 - filterpy's resampler draws from the global RNG
+    ep, mot, meas, space = sc.episode, sc.motion, sc.measurement, sc.motion.state_space
+    means = np.empty((steps, 3))
+    t0 = time.perf_counter()
+    x = sc.prior.sample_poses(n, rng)
+    lw = np.full(n, -np.log(n))
+    for k in range(steps):
+        x = mot.sample(x, ep.controls[k], float(ep.dt[k]), rng)
+        rows = sc.rows[k]
+        updated = False
+        if len(rows):
+            w, lse = normalize(lw + meas.log_likelihood(rows, x))
+            updated = bool(np.isfinite(lse))
+            if not updated:
+                w, _ = normalize(lw)
+        else:
+            w, _ = normalize(lw)
+        means[k] = space.weighted_mean(x, w)
+        if updated:
+            x = x[systematic_resample(w)]
+            lw = np.full(n, -np.log(n))
+        else:
+            lw = np.log(np.maximum(w, np.finfo(float).tiny))
+    return means, time.perf_counter() - t0
+
+
+def run_pfilter(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
+    import pfilter
+
+    rng = np.random.default_rng(seed)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 - pfilter draws from the global RNG
+    ep, mot = sc.episode, sc.motion
+    lm = sc.landmark
+    inv2var = 0.5 / sc.sigma**2
+
+    def dynamics(x: np.ndarray, control: np.ndarray, dt: float, **_: Any) -> np.ndarray:
+        return mot.sample(x, control, dt, rng)
+
+    def observe(x: np.ndarray, **_: Any) -> np.ndarray:
+        # The expected lidar reading; |z - h| in the lidar frame equals the global-frame
+        # residual of our model (the frames differ by a rotation), so the likelihood is ours.
+        return global_to_lidar(lm[None, :] - x[:, :2], x[:, 2])
+
+    def weight(hyp: np.ndarray, obs: np.ndarray, **_: Any) -> np.ndarray:
+        d2 = np.sum((hyp - obs) ** 2, axis=1)
+        return np.exp(-d2 * inv2var)
+
+    means = np.empty((steps, 3))
+    t0 = time.perf_counter()
+    pf = pfilter.ParticleFilter(
+        prior_fn=lambda m: sc.prior.sample_poses(m, rng),
+        observe_fn=observe,
+        n_particles=n,
+        dynamics_fn=dynamics,
+        noise_fn=lambda x, **_: x,
+        weight_fn=weight,
+        resample_fn=pfilter.systematic_resample,
+        n_eff_threshold=1.0,
+    )
+    with np.errstate(all="ignore"):  # pfilter's weight entropy takes log(0)
+        for k in range(steps):
+            rows = sc.rows[k]
+            obs = rows[0, :2] if len(rows) else None
+            pf.update(obs, control=ep.controls[k], dt=float(ep.dt[k]))
+            means[k] = pf.mean_state
+    return means, time.perf_counter() - t0
+
+
+def run_particles(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
+    import particles
+
+    rng = np.random.default_rng(seed)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 - particles resamples with the global RNG
+    ep, mot, meas = sc.episode, sc.motion, sc.measurement
+    first = mot.sample(sc.prior.sample_poses(n, rng), ep.controls[0], float(ep.dt[0]), rng)
+
+    class SeedFK(particles.FeynmanKac):
+        def M0(self, m: int) -> np.ndarray:
+            return first
+
+        def M(self, t: int, xp: np.ndarray) -> np.ndarray:
+            return mot.sample(xp, ep.controls[t], float(ep.dt[t]), rng)
+
+        def logG(self, t: int, xp: np.ndarray, x: np.ndarray) -> np.ndarray:
+            rows = sc.rows[t]
+            return meas.log_likelihood(rows, x) if len(rows) else np.zeros(len(x))
+
+    means = np.empty((steps, 3))
+    t0 = time.perf_counter()
+    alg = particles.SMC(
+        fk=SeedFK(T=steps),
+        N=n,
+        resampling="systematic",
+        ESSrmin=1.0,
+        store_history=False,
+        collect=None,
+        verbose=False,
+    )
+    for k, _ in enumerate(alg):
+        means[k, :2] = alg.W @ alg.X[:, :2]
+        means[k, 2] = np.arctan2(alg.W @ np.sin(alg.X[:, 2]), alg.W @ np.cos(alg.X[:, 2]))
+    return means, time.perf_counter() - t0
+
+
+RUNNERS: dict[str, Runner] = {
+    "compiled": _ours(True),
+    "numpy": _ours(False),
+    "filterpy": run_filterpy,
+    "pfilter": run_pfilter,
+    "particles": run_particles,
+}
+
+
+def available(name: str) -> str | None:
+    """``None`` if implementation ``name`` can run here, else why not."""
+    module = {"filterpy": "filterpy", "pfilter": "pfilter", "particles": "particles"}.get(name)
+    if module is None:
+        return None
+    try:
+        __import__(module)
+    except Exception as exc:  # an ImportError, or a peer broken by the installed numpy
+        return f"not installed or broken ({type(exc).__name__}: {exc})".splitlines()[0]
+    return None
+
+
+def jit_warmup(sc: Scenario) -> float:
+    """Seconds to compile (cold) or load from the cache (warm) the compiled kernels."""
+    t0 = time.perf_counter()
+    for extractor in (extraction.mean, extraction.max_weight):
+        pf = ParticleFilter(
+            motion=sc.motion,
+            measurement=sc.measurement,
+            num_particles=64,
+            resampler=resampling.systematic,
+            extractor=extractor,
+            compiled=True,
+        )
+        ep = sc.episode
+        run_filter(
+            pf,
+            t=ep.t[:3],
+            dt=ep.dt[:3],
+            controls=ep.controls[:3],
+            measurements=ep.measurements[:3],
+            prior=sc.prior,
+            rng=np.random.default_rng(0),
+            snapshot_every=0,
+        )
+    return time.perf_counter() - t0
+
+
+# -- peak RSS in a child process ----------------------------------------------------------------
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident set (MB): ``VmHWM`` of /proc/self/status where it exists
+    (``ru_maxrss`` survives fork + exec on Linux, so a child would report its parent's peak)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _child(name: str, n: int, steps: int, seed: int) -> None:
+    sc = seed_scenario()
+    if name == "compiled":
+        jit_warmup(sc)
+    else:
+        RUNNERS[name](sc, 16, seed, 2)  # import the peer before the baseline
+    base = peak_rss_mb()
+    _, seconds = RUNNERS[name](sc, n, seed, steps)
+    print(json.dumps({"peak_rss_mb": peak_rss_mb(), "baseline_mb": base, "seconds": seconds}))
+
+
+def child_rss(name: str, n: int, steps: int, seed: int) -> dict[str, float]:
+    cmd = [sys.executable, "-m", "eval.bench", "--child", name, str(n), str(steps), str(seed)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        return {"peak_rss_mb": float("nan"), "baseline_mb": float("nan")}
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+# -- extraction and other estimators, per step -------------------------------------------------
+
+
+def time_per_call(fn: Callable[[], object], min_seconds: float = 0.2) -> float:
+    fn()
+    reps = 0
+    t0 = time.perf_counter()
+    while True:
+        fn()
+        reps += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= min_seconds:
+            return elapsed / reps
+
+
+def extractor_table(n: int = 1000) -> list[tuple[str, float]]:
+    """Per-call time of every registered extractor on an ``n``-particle cloud (s)."""
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.normal(5, 0.3, n), rng.normal(-5, 0.3, n), rng.normal(0, 0.05, n)])
+    w = rng.dirichlet(np.ones(n))
+    space = SeedMotion(mean_speed=0.4).state_space
+    return [
+        (name, time_per_call(lambda f=fn: f(pts, w, space)))  # type: ignore[misc]
+        for name, fn in sorted(extraction.EXTRACTORS.items())
+    ]
+
+
+def estimator_table(sc: Scenario) -> list[tuple[str, float]]:
+    """Per-step filter time of every registered non-particle estimator (s), seed scenario."""
+    out = []
+    base: dict[str, Any] = {
+        "motion": {"name": "seed", "sigma_yaw": 0.024, "mean_speed": None},
+        "measurement": {"name": "seed", "sigma": 0.1, "landmark": None},
+        "particles": 10,
+        "resample_threshold": None,
+        "resampler": {"name": "systematic"},
+        "extractor": {"name": "mean"},
+    }
+    for name in sorted(set(wiring.ESTIMATORS) - wiring.PARTICLE_ESTIMATORS):
+        try:
+            est = wiring.build_estimator({**base, "estimator": {"name": name}}, sc.episode)
+        except Exception as exc:  # pragma: no cover - depends on what has landed
+            print(f"  {name}: could not build ({exc})")
+            continue
+        ep = sc.episode
+        fr = run_filter(
+            est,
+            t=ep.t,
+            dt=ep.dt,
+            controls=ep.controls,
+            measurements=ep.measurements,
+            prior=wiring.build_prior({"kind": "known"}, ep),
+            rng=np.random.default_rng(0),
+            snapshot_every=0,
+        )
+        out.append((name, fr.runtime_s / ep.n_steps))
+    return out
+
+
+# -- the benchmark ------------------------------------------------------------------------------
+
+
+def fmt_rate(r: float) -> str:
+    return f"{r / 1e6:.2f} M/s" if np.isfinite(r) else "-"
+
+
+def bench(
+    sizes: tuple[int, ...],
+    impls: tuple[str, ...],
+    repeats: int,
+    max_run_seconds: float,
+    out_csv: Path,
+    rss: bool,
+) -> list[dict[str, Any]]:
+    sc = seed_scenario()
+    T = sc.n_steps
+    skipped = {name: why for name in impls if (why := available(name)) is not None}
+    run_impls = [name for name in impls if name not in skipped]
+    for name, why in skipped.items():
+        print(f"skipping {name}: {why}")
+    jit_s = jit_warmup(sc) if "compiled" in run_impls else float("nan")
+    import numba
+
+    print(
+        f"scenario: {sc.episode.name}, {T} steps, seed models, unknown start, systematic "
+        f"resampling after every update, weighted mean; numba threads {numba.get_num_threads()}"
+    )
+    print(f"JIT warm-up (compile or cache load; excluded from rates): {jit_s:.2f} s")
+    for name in run_impls:  # imports and first-call costs stay out of the probes
+        RUNNERS[name](sc, 100, 98, 5)
+    # Probe: a few steps per configuration, to size the runs.
+    steps: dict[tuple[str, int], int] = {}
+    for n in sizes:
+        for name in run_impls:
+            probe = min(T, 20)
+            _, sec = RUNNERS[name](sc, n, 99, probe)
+            per_step = max(sec / probe, 1e-9)
+            steps[name, n] = int(min(T, max(probe, max_run_seconds / per_step)))
+    rates: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
+    secs: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
+    ates: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
+    for rep in range(repeats):
+        for n in sizes:
+            for name in run_impls:
+                k = steps[name, n]
+                means, sec = RUNNERS[name](sc, n, rep, k)
+                rates[name, n].append(n * k / sec)
+                secs[name, n].append(sec)
+                ates[name, n].append(ate(means, sc.truth))
+        print(f"  repeat {rep + 1}/{repeats} done", flush=True)
+    rows: list[dict[str, Any]] = []
+    baselines: dict[str, float] = {}
+    for n in sizes:
+        base_rate = statistics.median(rates["numpy", n]) if ("numpy", n) in rates else float("nan")
+        for name in run_impls:
+            key = (name, n)
+            med = statistics.median(rates[key])
+            mem = child_rss(name, n, min(steps[key], 50), 0) if rss else {}
+            if name in ("numpy", "compiled"):
+                baselines[name] = mem.get("baseline_mb", float("nan"))
+            k = steps[key]
+            rows.append(
+                {
+                    "implementation": name,
+                    "particles": n,
+                    "steps": k,
+                    "repeats": repeats,
+                    "rate_median": med,
+                    "rate_min": min(rates[key]),
+                    "rate_max": max(rates[key]),
+                    "ratio_to_numpy": med / base_rate,
+                    "filter_s_median": statistics.median(secs[key]),
+                    "whole_run_s": n * T / med,
+                    "peak_rss_mb": mem.get("peak_rss_mb", float("nan")),
+                    "ate_m": statistics.median(ates[key]),
+                    "note": "" if k == T else f"first {k} of {T} steps (time limit)",
+                }
+            )
+    print_table(rows)
+    for name, mb in baselines.items():
+        print(f"RSS of a {name} child before its run (imports, JIT cache loaded): {mb:.0f} MB")
+    print("\nper-call extraction time, 1000 particles (numpy implementations):")
+    for name, sec in extractor_table():
+        print(f"  {name:>12}: {sec * 1e6:9.1f} µs")
+    others = estimator_table(sc)
+    print("per-step time of the Kalman-type estimators (seed scenario):")
+    if not others:
+        print("  (none registered on this branch)")
+    for name, sec in others:
+        print(f"  {name:>12}: {sec * 1e6:9.1f} µs/step")
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    with out_csv.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow(r)
+        writer.writerow(
+            {
+                "implementation": "compiled-jit-warmup",
+                "particles": 64,
+                "steps": 3,
+                "filter_s_median": jit_s,
+                "note": "compile or cache-load time, excluded from rates",
+            }
+        )
+    print(f"\nwrote {out_csv}")
+    return rows
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    print(
+        "\n| implementation | N | steps | particle-steps/s (median, min-max) | vs numpy "
+        "| whole run | peak RSS | ATE |"
+    )
+    print("|---|---:|---:|---|---:|---:|---:|---:|")
+    for r in rows:
+        rss = f"{r['peak_rss_mb']:.0f} MB" if np.isfinite(r["peak_rss_mb"]) else "-"
+        print(
+            f"| {r['implementation']} | {r['particles']:,} | {r['steps']} "
+            f"| {fmt_rate(r['rate_median'])} ({r['rate_min'] / 1e6:.2f}-"
+            f"{r['rate_max'] / 1e6:.2f}) | {r['ratio_to_numpy']:.2f}x "
+            f"| {r['whole_run_s']:.3g} s | {rss} | {r['ate_m']:.3f} m |"
+        )
+
+
+def parse_sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(float(s)) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--sizes: comma-separated numbers, got {text!r}"
+        ) from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError("--sizes: particle counts must be >= 1")
+    return sizes
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child"]:
+        _child(argv[1], int(argv[2]), int(argv[3]), int(argv[4]))
+        return 0
+    ap = argparse.ArgumentParser(prog="python -m eval.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=parse_sizes, default=SIZES, help="e.g. 1e3,1e5")
+    ap.add_argument("--impls", default=",".join(IMPLEMENTATIONS), help="comma-separated")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--max-run-seconds", type=float, default=30.0)
+    ap.add_argument("--quick", action="store_true", help="N = 1e3, 1e4; 2 repeats; short runs")
+    ap.add_argument("--no-rss", action="store_true", help="skip the child-process RSS runs")
+    ap.add_argument("--out", type=Path, default=Path("outputs/bench/bench.csv"))
+    args = ap.parse_args(argv)
+    impls = tuple(s.strip() for s in args.impls.split(",") if s.strip())
+    bad = sorted(set(impls) - set(IMPLEMENTATIONS))
+    if bad or args.repeats < 1 or args.max_run_seconds <= 0:
+        print(
+            f"error: unknown implementation(s) {bad}; valid: {', '.join(IMPLEMENTATIONS)}"
+            if bad
+            else "error: --repeats must be >= 1 and --max-run-seconds > 0",
+            file=sys.stderr,
+        )
+        return 2
+    sizes = args.sizes
+    repeats, limit = args.repeats, args.max_run_seconds
+    if args.quick:
+        sizes = tuple(s for s in sizes if s <= 10_000) or (1_000,)
+        repeats, limit = min(repeats, 2), min(limit, 3.0)
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    bench(sizes, impls, repeats, limit, args.out, not args.no_rss)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
