@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from models.base import StateSpace
 from models.errors import EstimationError
@@ -132,6 +131,8 @@ def _grid_ranking(positions: FloatArray, weights: FloatArray, radius: float) -> 
         grid += np.bincount(flat, weights=weights * share, minlength=grid.size)
     # Linear binning and bilinear read-back each add a variance of cell^2 / 6 per axis.
     sigma_cells = np.sqrt(max((sigma / cell) ** 2 - 1.0 / 3.0, 0.25))
+    from scipy import ndimage  # imported here: ~0.5 s at start-up for runs that never cluster
+
     smooth = ndimage.gaussian_filter(
         grid.reshape(shape), sigma_cells, mode="constant", truncate=3.5
     ).reshape(-1)

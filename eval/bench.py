@@ -22,8 +22,9 @@ table gives the median and min-max over repeats of particle-steps per second of 
 warm-up (numba compile, or loading its on-disk cache) is timed separately and excluded. A run
 whose probe says it would take longer than ``--max-run-seconds`` runs only the first steps
 (the ``steps`` column; its ATE is then over those steps). Peak RSS is measured per
-configuration in a fresh child process (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` after
-one run; the import-only baseline of such a process is printed below the table).
+configuration in a fresh child process (``VmHWM`` of ``/proc/self/status`` after one run of
+at most 20 steps: the arrays are all allocated by then; the RSS of such a child before its run,
+imports and JIT cache loaded, is printed below the table).
 """
 
 from __future__ import annotations
@@ -442,10 +443,10 @@ def bench(
     steps: dict[tuple[str, int], int] = {}
     for n in sizes:
         for name in run_impls:
-            probe = min(T, 20)
+            probe = min(T, 20 if n < 100_000 else 4)
             _, sec = RUNNERS[name](sc, n, 99, probe)
             per_step = max(sec / probe, 1e-9)
-            steps[name, n] = int(min(T, max(probe, max_run_seconds / per_step)))
+            steps[name, n] = int(min(T, max(20, max_run_seconds / per_step)))
     rates: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
     secs: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
     ates: dict[tuple[str, int], list[float]] = {key: [] for key in steps}
@@ -465,7 +466,7 @@ def bench(
         for name in run_impls:
             key = (name, n)
             med = statistics.median(rates[key])
-            mem = child_rss(name, n, min(steps[key], 50), 0) if rss else {}
+            mem = child_rss(name, n, min(steps[key], 20), 0) if rss else {}
             if name in ("numpy", "compiled"):
                 baselines[name] = mem.get("baseline_mb", float("nan"))
             k = steps[key]

@@ -25,9 +25,7 @@ from datasets.simulate import SimConfig, simulate_episode
 from datasets.types import Episode
 from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
-from estimators.ekf import EKF
 from estimators.particle_filter import ParticleFilter
-from estimators.ukf import UKF
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.measurement import LidarFrameMeasurement, SeedPylonMeasurement
@@ -220,10 +218,14 @@ def _estimator_pf(parts: Parts) -> Estimator:
 def _estimator_ekf(parts: Parts) -> Estimator:
     if parts.options:
         raise ConfigError(f"estimator (ekf): unknown key(s) {sorted(parts.options)}")
+    from estimators.ekf import EKF  # filterpy imports scipy.stats (~1 s): only when used
+
     return EKF(motion=parts.motion, measurement=parts.measurement)
 
 
 def _estimator_ukf(parts: Parts) -> Estimator:
+    from estimators.ukf import UKF
+
     return construct(
         UKF,
         parts.options,
