@@ -317,3 +317,23 @@ def test_dispatch_and_errors() -> None:
         make_pf(10, True, extractor=lambda p, w, s: p[0])
     with pytest.raises(EstimationError, match="compiled must be"):
         make_pf(10, "yes")
+
+
+def test_config_switch(short_episode: Episode) -> None:
+    from eval import wiring
+    from tests.test_particle_filter import seed_cfg
+
+    for value, expect in (("auto", True), (True, True), (False, False)):
+        cfg = seed_cfg(50, estimator={"name": "pf", "compiled": value})
+        pf = wiring.build_estimator(cfg, short_episode)
+        assert isinstance(pf, ParticleFilter) and pf.uses_compiled is expect
+    # An extractor without a kernel: auto falls back to numpy, true says why it cannot.
+    sub = seed_cfg(50, extractor={"name": "subtractive"})
+    pf = wiring.build_estimator(sub, short_episode)
+    assert isinstance(pf, ParticleFilter) and not pf.uses_compiled
+    with pytest.raises(wiring.ConfigError, match="no compiled kernel for the extractor"):
+        wiring.build_estimator(
+            {**sub, "estimator": {"name": "pf", "compiled": True}}, short_episode
+        )
+    with pytest.raises(wiring.ConfigError, match="compiled must be true, false or auto"):
+        wiring.build_estimator(seed_cfg(50, estimator={"name": "pf", "compiled": 1}), short_episode)
