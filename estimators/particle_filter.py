@@ -182,7 +182,9 @@ class ParticleFilter:
         """Replace the belief (both paths); log-weights are normalised here."""
         p = np.asarray(particles, dtype=np.float64)
         if p.shape != (self.num_particles, self.state_space.dim):
-            raise EstimationError(f"set_belief: particles must be {(self.num_particles, 3)}")
+            raise EstimationError(
+                f"set_belief: particles must be {(self.num_particles, self.state_space.dim)}"
+            )
         w, lse = normalize(np.asarray(log_weights, dtype=np.float64))
         if not np.isfinite(lse):
             w = np.full(self.num_particles, 1.0 / self.num_particles)

@@ -337,3 +337,19 @@ def test_config_switch(short_episode: Episode) -> None:
         )
     with pytest.raises(wiring.ConfigError, match="compiled must be true, false or auto"):
         wiring.build_estimator(seed_cfg(50, estimator={"name": "pf", "compiled": 1}), short_episode)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_belief_round_trip(compiled: bool) -> None:
+    pf = make_pf(100, compiled)
+    pf.reset(BOX_PRIOR, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    parts = np.column_stack([rng.normal(size=(100, 2)), rng.uniform(-3, 3, 100)])
+    lw = rng.normal(size=100)
+    pf.set_belief(parts, lw)
+    got_p, got_lw = pf.belief()
+    np.testing.assert_allclose(got_p, parts)
+    np.testing.assert_allclose(got_lw, lw - log_sum_exp(lw), atol=1e-12)
+    np.testing.assert_allclose(pf.snapshot().weights, np.exp(lw - log_sum_exp(lw)), atol=1e-12)
+    with pytest.raises(EstimationError, match="set_belief"):
+        pf.set_belief(parts[:5], lw[:5])
