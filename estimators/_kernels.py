@@ -32,7 +32,15 @@ Semantics mirror the numpy path: :meth:`models.motion.SeedMotion.sample`,
 from __future__ import annotations
 
 import math
+import os
 import types
+
+# GNU OpenMP threads spin at barriers by default; on a shared machine (the norm: laptops,
+# CI runners, this project's 2-core box) a spinning thread that is descheduled stalls every
+# step, and the parallel kernels ran 3x *slower* than the serial ones in our measurements.
+# Passive waiting removes that; set OMP_WAIT_POLICY yourself to choose otherwise. (Read when
+# numba starts its OpenMP pool, at the first parallel call, so setting it here is in time.)
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba as nb
 import numpy as np
