@@ -797,3 +797,40 @@ def _episode(
 
 
 episode = _jit(_episode)
+
+
+def cache_ready() -> bool:
+    """Whether the episode kernel runs without compiling first: already compiled in this
+    process, or its numba cache index exists (``compiled="auto"`` never stalls a short run
+    for a first compile of about 30 s; ``python -m estimators._kernels`` builds the cache)."""
+    if episode.signatures:
+        return True
+    try:
+        return os.path.exists(episode._cache._cache_file._index_path)
+    except AttributeError:  # numba internals moved: assume cold
+        return False
+
+
+def warm() -> float:
+    """Compile (or load from the cache) every kernel the PF uses; returns the seconds taken."""
+    import time
+
+    t0 = time.perf_counter()
+    n = 64
+    p = np.zeros((5, n))
+    p[3] = 1.0
+    for parallel in (False, True):
+        for resampler in (SYSTEMATIC, RESIDUAL):
+            out = (np.zeros((1, 3)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros(1))
+            episode(
+                p.copy(), np.empty_like(p), np.empty(n), np.empty(n), True, 0.0,
+                new_streams(np.random.default_rng(0), 2), np.zeros(1), np.full(1, 0.1),
+                np.array([[0.0, 1.0]]), np.array([0, 1], dtype=np.int64), 0, 1, 0.8, 0.02,
+                5.0, -5.0, 0.1, resampler, MEAN, 0.0, parallel, *out,
+                np.zeros(1, dtype=np.int64), True,
+            )  # fmt: skip
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    print(f"pfcompare kernels compiled or loaded in {warm():.1f} s (cache: {cache_ready()})")

@@ -30,8 +30,12 @@ Two implementations, one behaviour
   differ from the numpy path's, so the two agree statistically (and exactly when fed the same
   draws; see ``tests/test_compiled.py``).
 
-``compiled="auto"`` (default) uses the compiled path when every part is built-in, else numpy;
-``True`` insists (a clear error naming the part that has no kernel); ``False`` is numpy.
+``compiled="auto"`` (default) uses the compiled path when every part is built-in *and* the
+kernels are compiled or in numba's on-disk cache (so a short run never waits ~30 s for a first
+compile; ``python -m estimators._kernels`` or any ``compiled=True`` run builds the cache), else
+numpy; ``True`` insists (compiling if needed; a clear error naming the part that has no
+kernel); ``False`` is numpy. The two paths draw different random numbers: pin ``compiled`` to
+reproduce a run exactly across machines whose caches differ.
 :meth:`ParticleFilter.run_episode` runs many steps in one compiled call (what
 :func:`estimators.run.run_filter` uses); :meth:`step` stays the one-step interface.
 """
@@ -83,6 +87,12 @@ class EpisodeArrays:
     recovered: np.ndarray
     step_time: FloatArray
     snapshots: dict[int, Snapshot]
+
+
+def _kernels_ready() -> bool:
+    from estimators import _kernels
+
+    return _kernels.cache_ready()
 
 
 def compiled_support(
@@ -152,7 +162,9 @@ class ParticleFilter:
         reason = compiled_support(self.motion, self.measurement, self.resampler, self.extractor)
         if self.compiled is True and reason is not None:
             raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
-        self._use_compiled = self.compiled is not False and reason is None
+        self._use_compiled = reason is None and (
+            self.compiled is True or (self.compiled == "auto" and _kernels_ready())
+        )
 
     @property
     def uses_compiled(self) -> bool:
