@@ -26,8 +26,11 @@ from estimators import extraction, resampling
 from eval import wiring
 from eval.runner import run
 
-MOTIONS = sorted(wiring.MOTIONS)
-MEASUREMENTS = sorted(wiring.MEASUREMENTS)
+# The seed scenario's models (the others, e.g. unicycle/range_bearing, need other sensors).
+MOTIONS = sorted(m for m in wiring.MOTIONS if wiring.MODEL_KINDS.get(m, "pylon") == "pylon")
+MEASUREMENTS = sorted(
+    m for m in wiring.MEASUREMENTS if wiring.MODEL_KINDS.get(m, "pylon") == "pylon"
+)
 PF_COMBOS = list(
     itertools.product(
         sorted(resampling.RESAMPLERS), sorted(extraction.EXTRACTORS), MOTIONS, MEASUREMENTS
