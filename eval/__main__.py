@@ -36,6 +36,7 @@ def main(cfg: DictConfig) -> float | None:
     try:
         with interrupt.armed():
             result = run(plain, out_dir)  # type: ignore[arg-type]
+            interrupt.check()  # Ctrl-C while the (complete) outputs were written: stop here
     except EstimationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(exc.exit_code)

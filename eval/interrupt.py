@@ -6,12 +6,13 @@ Recommended import: ``from eval import interrupt``.
 ``python -m eval`` installs :func:`handler` for SIGINT before anything else. Outside a run
 (imports, Hydra composing the config, between the jobs of a sweep) nothing is being written,
 so the process leaves at once. Inside a run (:func:`armed`, around ``eval.runner.run``) the
-first Ctrl-C raises :class:`KeyboardInterrupt` so that an atomic write in progress removes its
-temporary file; the CLI turns it into exit code 130. The interrupt is also remembered:
-libraries that swallow a ``KeyboardInterrupt`` (a bare ``except:`` somewhere in an import)
-cannot make the run go on, because the runner calls :func:`check` every filter step and
-before writing the outputs. A second Ctrl-C leaves at once. Without the handler installed
-(library use, tests) :func:`check` does nothing.
+handler only records the interrupt: raising from a signal handler can land inside a library
+callback (numba's kernels turn it into a ``SystemError``) or be swallowed by a bare
+``except:``. The runner calls :func:`check` after every filter step (after every compiled
+chunk, at most ``output.snapshot_every`` steps) and before writing the outputs; it raises
+``KeyboardInterrupt``, which the CLI turns into exit code 130. Outputs are written atomically,
+so nothing half-written is left either way. A second Ctrl-C leaves at once. Without the handler
+installed (library use, tests) :func:`check` does nothing.
 """
 
 from __future__ import annotations
@@ -38,8 +39,7 @@ def handler(signum: int, frame: FrameType | None) -> None:
     """The SIGINT handler (see the module docstring)."""
     if _state["interrupted"] or not _state["armed"]:
         _leave()
-    _state["interrupted"] = True
-    raise KeyboardInterrupt
+    _state["interrupted"] = True  # the runner's next check() stops the run
 
 
 def install() -> None:
@@ -50,7 +50,7 @@ def install() -> None:
 
 @contextlib.contextmanager
 def armed() -> Iterator[None]:
-    """Inside: Ctrl-C raises ``KeyboardInterrupt`` (for clean-up) instead of leaving at once."""
+    """Inside: Ctrl-C is recorded for :func:`check` instead of leaving at once."""
     _state["armed"] = True
     try:
         yield

@@ -193,9 +193,9 @@ from eval import interrupt
 interrupt.install()
 with interrupt.armed():
     try:
-        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C during, say, an import ...
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C inside a run is only recorded ...
     except BaseException:
-        pass  # ... that a library swallows (a bare except)
+        print("raised", flush=True)  # ... never raised (numba, bare excepts)
     print("still running", flush=True)
     try:
         interrupt.check()  # the runner's per-step check
