@@ -22,12 +22,24 @@ output:
   plots: true          # write trajectory.png and error.png
   snapshot_every: 50   # keep the belief every N steps for the trajectory plot
   progress: auto       # progress bar: auto (only on a terminal), true, false
+  resume: true         # skip a run whose directory already holds a finished run of this config
 
 hydra:
   run:
     dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${estimator.name}
   sweep:
+    # Name the sweep (hydra.sweep.dir=outputs/sweeps/NAME) to resume it by repeating the command.
     dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
+    # One directory per combination, named by its overrides (sorted; output.* left out), so a
+    # repeated sweep maps every combination to the same directory: particles=10,seed=0,start=known
+    subdir: ${hydra.job.override_dirname}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [output.plots, output.progress, output.resume, output.snapshot_every]
+  callbacks:
+    # Sweep-level progress bar and, at the end of every multirun, the report (eval/report.py).
+    sweep:
+      _target_: eval.sweep.SweepCallback
+      report: true

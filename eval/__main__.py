@@ -2,6 +2,9 @@
 
 Exit codes: 0 success; 2 bad input (dataset, config); 130 interrupted (Ctrl-C).
 User errors print one line on stderr, never a traceback.
+
+A run directory that already holds a finished run of the same config (``metrics.json`` complete)
+is skipped (``output.resume=false`` runs it anyway), so a repeated sweep resumes.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ import sys
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from models.errors import EstimationError
@@ -26,6 +30,18 @@ def main(cfg: DictConfig) -> float | None:
         print(f"error: config: {exc}".splitlines()[0], file=sys.stderr)
         sys.exit(2)
     assert isinstance(plain, dict)
+    output = plain.setdefault("output", {})
+    if output.get("resume", True):
+        from eval.sweep import resume_status
+
+        status = resume_status(out_dir, plain, invalidate_stale=True)  # type: ignore[arg-type]
+        if status.skip:  # a repeated sweep runs only what is missing
+            print(f"skipped: {out_dir} already holds a finished run of this config")
+            return status.path_rmse
+        if status.note:
+            print(status.note, file=sys.stderr)
+    if HydraConfig.get().mode == RunMode.MULTIRUN and output.get("progress", "auto") == "auto":
+        output["progress"] = False  # one sweep-level bar (eval.sweep) instead of one per run
     try:
         result = run(plain, out_dir)  # type: ignore[arg-type]
     except EstimationError as exc:

@@ -1,0 +1,701 @@
+"""``python -m eval.report SWEEP_DIR``: one comparison report for any set of saved runs.
+
+Recommended import: ``from eval.report import collect_runs, comparison_table, write_report``.
+
+It reads saved results only (``metrics.json`` with the full resolved config, ``steps.csv``,
+``belief.npz``; see :mod:`eval.results`), never re-running a filter, and writes into SWEEP_DIR:
+
+* ``results.csv``: one row per finished run (every scalar metric, the flattened config as
+  ``config.<key>`` columns, the run's Hydra overrides, its variant and dataset ids);
+* ``report.md`` (figures in ``report_figures/``) and ``report.html`` (self-contained: figures
+  embedded as base64 PNG, no network needed).
+
+Rows of the comparison table are *variants*: runs whose configs are equal except for ``seed``
+and ``output.*`` (for estimators without particles, also the particle settings they ignore).
+Each metric is shown as the mean over the variant's seeds with a 95% Student-t interval.
+
+The building blocks (:func:`collect_runs`, :func:`comparison_table`, :func:`fig6_curves`,
+:func:`rerun_command`, the figures in :mod:`eval.report_figures`, the :class:`Doc` renderer)
+are importable for other reports (e.g. the grading harness's class report).
+
+Exit codes: 0 report written; 2 bad SWEEP_DIR (missing, or no finished run in it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import datetime as _dt
+import hashlib
+import html
+import json
+import math
+import shlex
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from datasets.atomic import atomic_write_text
+from eval import report_figures as rf
+from eval.results import METRICS_FILE, STEPS_FILE, is_complete, load_metrics, load_run
+from eval.stats import ci_table, format_ci
+from models.errors import EstimationError
+
+RESULTS_CSV = "results.csv"
+REPORT_MD = "report.md"
+REPORT_HTML = "report.html"
+FIGURES_DIR = "report_figures"
+
+#: The comparison table's metrics: (column, heading, decimals).
+TABLE_METRICS: tuple[tuple[str, str, int], ...] = (
+    ("path_rmse", "path RMSE [m]", 3),
+    ("ate_rmse", "ATE RMSE [m]", 3),
+    ("nees_in_bounds", "NEES in 95% bounds", 2),
+    ("runtime_s", "filter time [s]", 3),
+)
+#: Columns that describe a variant in the table (from metrics.json).
+DESCRIBE = ("estimator", "resampler", "extractor", "models", "particles", "start")
+#: Config keys that do not change a run's numbers, or that define a table rather than a row.
+_NOT_VARIANT = ("seed", "output", "dataset")
+#: What an estimator without particles ignores (metrics.json has particles = null for it).
+_PARTICLE_KEYS = ("particles", "resampler", "extractor", "resample_threshold")
+
+
+class ReportError(EstimationError):
+    """A report cannot be made (no such directory, no finished run in it); exit code 2."""
+
+
+# -- collecting -------------------------------------------------------------------------------
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}, "c": [1, 2]}`` -> ``{"a.b": 1, "c": "[1, 2]"}`` (lists as JSON)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        elif isinstance(v, list | tuple):
+            out[key] = json.dumps(v)
+        else:
+            out[key] = v
+    return out
+
+
+def _short_id(obj: Any) -> str:
+    return hashlib.sha1(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:10]
+
+
+def variant_config(metrics: dict[str, Any]) -> dict[str, Any]:
+    """The config that defines a run's variant (table row): all but seed, output, dataset;
+    for estimators that use no particles, also without the particle settings."""
+    cfg = {k: v for k, v in metrics.get("config", {}).items() if k not in _NOT_VARIANT}
+    if metrics.get("particles") is None:
+        cfg = {k: v for k, v in cfg.items() if k not in _PARTICLE_KEYS}
+    return cfg
+
+
+def _read_overrides(run_dir: Path) -> list[str] | None:
+    path = run_dir / ".hydra" / "overrides.yaml"
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        return None
+    return [str(x) for x in data] if isinstance(data, list) else None
+
+
+@dataclass(frozen=True)
+class Collected:
+    """Finished runs (one row each) and the run directories without a finished run."""
+
+    runs: pd.DataFrame
+    unfinished: list[str] = field(default_factory=list)
+
+
+def find_runs(root: Path) -> tuple[list[Path], list[Path]]:
+    """Finished run directories under ``root`` and Hydra job directories without one."""
+    finished: list[Path] = []
+    unfinished: list[Path] = []
+    for hydra_dir in sorted({p.parent for p in root.rglob(METRICS_FILE)} | set(_job_dirs(root))):
+        (finished if is_complete(hydra_dir) else unfinished).append(hydra_dir)
+    return finished, unfinished
+
+
+def _job_dirs(root: Path) -> Iterable[Path]:
+    for p in root.rglob("overrides.yaml"):
+        if p.parent.name == ".hydra":
+            yield p.parent.parent
+
+
+def collect_runs(root: str | Path) -> Collected:
+    """Every finished run under ``root`` as one table row; raises :class:`ReportError` if
+    ``root`` is missing or holds none."""
+    base = Path(root)
+    if not base.is_dir():
+        raise ReportError(f"no such sweep directory: {base}")
+    finished, unfinished = find_runs(base)
+    rows = []
+    for d in finished:
+        try:
+            m = load_metrics(d)
+        except (OSError, ValueError):
+            unfinished.append(d)
+            continue
+        row: dict[str, Any] = {"run_dir": d.relative_to(base).as_posix() or "."}
+        row.update({k: v for k, v in m.items() if k not in ("config", "complete") and _scalar(v)})
+        row["models"] = f"{m.get('motion', '?')} / {m.get('measurement', '?')}"
+        cfg = m.get("config", {})
+        row["variant"] = _short_id(variant_config(m))
+        row["dataset_id"] = _short_id(cfg.get("dataset"))
+        overrides = _read_overrides(d)
+        row["overrides"] = json.dumps(overrides) if overrides is not None else None
+        row.update({f"config.{k}": v for k, v in flatten(cfg).items()})
+        rows.append(row)
+    if not rows:
+        raise ReportError(f"no finished runs (a complete {METRICS_FILE}) under {base}")
+    df = pd.DataFrame(rows)
+    if "particles" in df:
+        df["particles"] = df["particles"].astype("Int64")
+    return Collected(runs=df, unfinished=[p.relative_to(base).as_posix() for p in unfinished])
+
+
+def _scalar(v: Any) -> bool:
+    return v is None or isinstance(v, str | int | float | bool)
+
+
+# -- the comparison table ---------------------------------------------------------------------
+
+
+def _varying_unexplained(df: pd.DataFrame, describe: Sequence[str]) -> list[str]:
+    """Config columns that differ between variants of ``df`` and are not implied by the
+    ``describe`` columns (e.g. ``config.resample_threshold`` swept beside particles)."""
+    cols = [
+        c
+        for c in df.columns
+        if c.startswith("config.") and not c.startswith(tuple(f"config.{k}" for k in _NOT_VARIANT))
+    ]
+    out = []
+    by_variant = df.drop_duplicates("variant")
+    desc = by_variant[list(describe)].apply(lambda r: "|".join(map(_text, r)), axis=1)
+    for c in cols:
+        col = by_variant[c].map(_text)
+        if col.nunique(dropna=False) <= 1:
+            continue
+        if any(col[desc == key].nunique(dropna=False) > 1 for key in desc.unique()):
+            out.append(c)
+    return out
+
+
+def _variant_other(row: pd.Series, keys: Sequence[str]) -> str:
+    parts = []
+    for c in keys:
+        v = row.get(c)
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            continue
+        parts.append(f"{c.removeprefix('config.')}={v}")
+    return ", ".join(parts)
+
+
+def dedupe_seeds(df: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """One run per (variant, dataset, seed): duplicates arise when an estimator ignores a swept
+    key (an EKF run at particles=10 and at 100 is the same run). Returns the kept rows and how
+    many duplicates were dropped, so a CI never counts one run twice."""
+    keep = df.drop_duplicates(["dataset_id", "variant", "seed"], keep="first")
+    return keep, len(df) - len(keep)
+
+
+def comparison_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
+    """Per variant of one dataset's runs: the describing columns, ``other`` (unexplained config
+    differences), ``seeds`` and mean/lo/hi/n of every :data:`TABLE_METRICS` metric."""
+    d = df.copy()
+    for c in DESCRIBE:
+        if c not in d:
+            d[c] = None
+    other_keys = _varying_unexplained(d, DESCRIBE)
+    d["other"] = d.apply(lambda r: _variant_other(r, other_keys), axis=1)
+    metrics = [m for m, _, _ in TABLE_METRICS]
+    for m in metrics:
+        if m not in d:
+            d[m] = np.nan
+        d[m] = pd.to_numeric(d[m], errors="coerce")
+    table = ci_table(d, [*DESCRIBE, "other", "variant"], metrics, confidence)
+    seeds = {v: sorted(int(x) for x in g["seed"]) for v, g in d.groupby("variant", sort=False)}
+    table["seeds"] = [seeds[v] for v in table["variant"]]
+    order = ["estimator", "resampler", "extractor", "models", "other", "start", "particles"]
+    return table.sort_values(order, na_position="last", kind="stable").reset_index(drop=True)
+
+
+def format_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The comparison table as strings: ``mean [lo, hi]`` cells, ``—`` where not applicable."""
+    out = pd.DataFrame({"#": range(1, len(table) + 1)})
+    for c in DESCRIBE:
+        out[c] = [("—" if _missing(v) else str(v)) for v in table[c]]
+    if table["other"].astype(bool).any():
+        out["other settings"] = table["other"].tolist()
+    out["seeds"] = table["runs"].tolist()
+    for m, heading, digits in TABLE_METRICS:
+        out[heading] = [
+            format_ci(a, b, c, digits)
+            for a, b, c in zip(table[f"{m}_mean"], table[f"{m}_lo"], table[f"{m}_hi"], strict=True)
+        ]
+    return out
+
+
+def _missing(v: Any) -> bool:
+    return v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v))
+
+
+def _text(v: Any) -> str:
+    """A value as text for comparisons; every kind of missing value is the same text."""
+    return "∅" if _missing(v) else str(v)
+
+
+# -- rerun commands ---------------------------------------------------------------------------
+
+
+def _sweep_value(values: list[str]) -> str:
+    ints = []
+    for v in values:
+        try:
+            ints.append(int(v))
+        except ValueError:
+            return ",".join(values)
+    ints = sorted(set(ints))
+    if len(ints) > 2 and ints == list(range(ints[0], ints[-1] + 1)):
+        return f"range({ints[0]},{ints[-1] + 1})" if ints[0] else f"range({ints[-1] + 1})"
+    return ",".join(str(i) for i in ints)
+
+
+def rerun_command(override_lists: Sequence[Sequence[str] | None]) -> str | None:
+    """One command that reruns a set of runs from their Hydra overrides: a single run, or a
+    multirun (``-m``) over the keys whose values differ (usually ``seed``)."""
+    if not override_lists or any(o is None for o in override_lists):
+        return None
+    values: dict[str, list[str]] = {}
+    for ovs in override_lists:
+        assert ovs is not None
+        for ov in ovs:
+            key, sep, val = ov.partition("=")
+            if not sep:
+                continue
+            values.setdefault(key, [])
+            if val not in values[key]:
+                values[key].append(val)
+    multi = any(len(v) > 1 for v in values.values())
+    args = []
+    for key, vals in values.items():
+        val = _sweep_value(vals) if len(vals) > 1 else vals[0]
+        args.append(shlex.quote(f"{key}={val}"))
+    return " ".join(["python", "-m", "eval", *(["-m"] if multi else []), *args])
+
+
+# -- figures ----------------------------------------------------------------------------------
+
+
+def _family_label(row: pd.Series, parts: Sequence[str]) -> str:
+    bits = [str(row[p]) for p in parts if not _missing(row[p])]
+    if row.get("other"):
+        bits.append(str(row["other"]))
+    return ", ".join(bits)
+
+
+def fig6_curves(
+    table: pd.DataFrame, metric: str = "path_rmse"
+) -> tuple[list[rf.Curve], list[tuple[str, float, float, float, str | None]]]:
+    """Fig. 6 from a :func:`comparison_table`: one curve per particle-filter family and start
+    (particles on x), and horizontal references for estimators without particles."""
+    pf = table[table["particles"].notna()]
+    fam_parts = ["estimator", "resampler", "extractor", "models"]
+    families = pf.apply(lambda r: _family_label(r, fam_parts), axis=1) if len(pf) else pd.Series()
+    fam_names = list(dict.fromkeys(families))
+    curves = []
+    for i, fam in enumerate(fam_names):
+        for start in sorted(pf["start"].dropna().unique()):
+            sel = pf[(families == fam) & (pf["start"] == start)].sort_values("particles")
+            if len(sel) < 2:
+                continue
+            single = len(fam_names) == 1
+            curves.append(
+                rf.Curve(
+                    label=f"{start} start" if single else f"{fam}, {start} start",
+                    x=sel["particles"].to_numpy(dtype=float),
+                    mean=sel[f"{metric}_mean"].to_numpy(dtype=float),
+                    lo=sel[f"{metric}_lo"].to_numpy(dtype=float),
+                    hi=sel[f"{metric}_hi"].to_numpy(dtype=float),
+                    color=rf.START_COLORS.get(start) if single else rf.color_for("", i),
+                    style=rf.START_STYLES.get(start, "-"),
+                )
+            )
+    refs: list[tuple[str, float, float, float, str | None]] = []
+    for _, r in table[table["particles"].isna()].iterrows():
+        label = f"{r['estimator']}, {r['start']} start" + (f", {r['other']}" if r["other"] else "")
+        refs.append(
+            (
+                label,
+                float(r[f"{metric}_mean"]),
+                float(r[f"{metric}_lo"]),
+                float(r[f"{metric}_hi"]),
+                None,
+            )
+        )
+    return curves, refs
+
+
+def _describe_run(r: pd.Series) -> str:
+    bits = [str(r["estimator"])]
+    if not _missing(r.get("particles")):
+        bits.append(f"{r['particles']} particles")
+    bits += [f"{r['start']} start", f"seed {r['seed']}"]
+    return ", ".join(bits)
+
+
+def _best_runs(runs: pd.DataFrame) -> pd.DataFrame:
+    """The run with the lowest path RMSE of each estimator."""
+    ok = runs[pd.to_numeric(runs["path_rmse"], errors="coerce").notna()]
+    idx = ok.groupby("estimator", sort=True)["path_rmse"].idxmin()
+    return ok.loc[idx.to_numpy()]
+
+
+# -- the document -----------------------------------------------------------------------------
+
+
+@dataclass
+class Doc:
+    """A report as a list of blocks, rendered to Markdown and to self-contained HTML."""
+
+    title: str
+    blocks: list[tuple[str, Any]] = field(default_factory=list)
+
+    def heading(self, text: str, level: int = 2) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def para(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def table(self, df: pd.DataFrame) -> None:
+        self.blocks.append(("table", df))
+
+    def code(self, text: str, lang: str = "") -> None:
+        self.blocks.append(("code", (lang, text)))
+
+    def figure(self, rel_path: str, png: bytes, caption: str) -> None:
+        self.blocks.append(("fig", (rel_path, png, caption)))
+
+    def to_markdown(self) -> str:
+        out = [f"# {self.title}", ""]
+        for kind, val in self.blocks:
+            if kind == "h":
+                out += ["#" * val[0] + " " + val[1], ""]
+            elif kind == "p":
+                out += [val, ""]
+            elif kind == "code":
+                out += [f"```{val[0]}", val[1].rstrip("\n"), "```", ""]
+            elif kind == "fig":
+                out += [f"![{val[2]}]({val[0]})", "", f"*{val[2]}*", ""]
+            elif kind == "table":
+                out += [_md_table(val), ""]
+        return "\n".join(out)
+
+    def to_html(self) -> str:
+        body = [f"<h1>{html.escape(self.title)}</h1>"]
+        for kind, val in self.blocks:
+            if kind == "h":
+                body.append(f"<h{val[0]}>{html.escape(val[1])}</h{val[0]}>")
+            elif kind == "p":
+                body.append(f"<p>{_inline_html(val)}</p>")
+            elif kind == "code":
+                body.append(f"<pre><code>{html.escape(val[1])}</code></pre>")
+            elif kind == "fig":
+                b64 = base64.b64encode(val[1]).decode("ascii")
+                body.append(
+                    f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(val[2])}">'
+                    f"<figcaption>{html.escape(val[2])}</figcaption></figure>"
+                )
+            elif kind == "table":
+                body.append(val.to_html(index=False, escape=True, border=0, classes="results"))
+        return _HTML_PAGE.format(title=html.escape(self.title), body="\n".join(body))
+
+
+def _md_cell(v: Any) -> str:
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def _md_table(df: pd.DataFrame) -> str:
+    head = "| " + " | ".join(_md_cell(c) for c in df.columns) + " |"
+    sep = "| " + " | ".join("---" for _ in df.columns) + " |"
+    rows = ["| " + " | ".join(_md_cell(v) for v in r) + " |" for r in df.itertuples(index=False)]
+    return "\n".join([head, sep, *rows])
+
+
+def _inline_html(text: str) -> str:
+    parts = text.split("`")
+    return "".join(
+        f"<code>{html.escape(p)}</code>" if i % 2 else html.escape(p) for i, p in enumerate(parts)
+    )
+
+
+_HTML_PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }}
+table.results {{ border-collapse: collapse; font-size: 0.85em; margin: 1em 0; }}
+table.results th, table.results td {{ border-bottom: 1px solid #ddd; padding: 0.3em 0.6em;
+       text-align: left; white-space: nowrap; }}
+table.results th {{ background: #f4f4f4; }}
+pre {{ background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }}
+code {{ background: #f6f6f6; padding: 0 0.2em; }}
+figure {{ margin: 1.5em 0; }} figure img {{ max-width: 100%; width: 900px; }}
+figcaption {{ font-size: 0.9em; color: #555; }}
+</style></head><body>
+{body}
+</body></html>
+"""
+
+
+# -- the report -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ReportPaths:
+    csv: Path
+    markdown: Path
+    html: Path
+    n_runs: int
+
+
+def _dataset_title(runs: pd.DataFrame, all_runs: pd.DataFrame) -> str:
+    name = str(runs["dataset"].iloc[0]) if "dataset" in runs else "dataset"
+    same_name = all_runs[all_runs["dataset"] == name]["dataset_id"].nunique() > 1
+    if not same_name:
+        return name
+    cols = [c for c in runs.columns if c.startswith("config.dataset.")]
+    varying = [c for c in cols if all_runs[c].map(_text).nunique() > 1]
+    desc = ", ".join(f"{c.removeprefix('config.')}={runs[c].iloc[0]}" for c in varying)
+    return f"{name} ({desc})"
+
+
+def _common_config(runs: pd.DataFrame) -> dict[str, Any]:
+    out = {}
+    for c in runs.columns:
+        if not c.startswith("config.") or c.startswith(("config.seed", "config.output")):
+            continue
+        vals = runs[c].map(_text).unique()
+        if len(vals) == 1 and runs[c].notna().all():
+            out[c.removeprefix("config.")] = runs[c].iloc[0]
+    return out
+
+
+def _to_builtin(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, str) and v[:1] == "[":
+        try:
+            return json.loads(v)
+        except ValueError:
+            return v
+    return v
+
+
+def build_report(
+    sweep_dir: str | Path, *, figures_dir: Path | None = None
+) -> tuple[Doc, Collected]:
+    """The report of every finished run under ``sweep_dir`` (figures written to
+    ``figures_dir``, default ``SWEEP_DIR/report_figures``)."""
+    base = Path(sweep_dir)
+    col = collect_runs(base)
+    fig_dir = figures_dir or base / FIGURES_DIR
+    runs_all, n_dupes = dedupe_seeds(col.runs)
+    doc = Doc(title=f"Comparison report: {base.resolve().name}")
+    when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    doc.para(
+        f"{len(col.runs)} finished runs under `{base}` (written {when}); every number below is "
+        f"read from their saved results (`results.csv` has one row per run)."
+    )
+    if col.unfinished:
+        shown = ", ".join(f"`{u}`" for u in col.unfinished[:10])
+        more = f" and {len(col.unfinished) - 10} more" if len(col.unfinished) > 10 else ""
+        doc.para(
+            f"{len(col.unfinished)} run directories hold no finished run and are left out "
+            f"(interrupted or failed; rerun the sweep to complete them): {shown}{more}."
+        )
+    if n_dupes:
+        doc.para(
+            f"{n_dupes} runs repeat another run exactly (an estimator without particles run at "
+            "several particle settings with the same seed) and are counted once."
+        )
+    doc.para(
+        "Cells are the mean over seeds with its 95% confidence interval `[lo, hi]` "
+        "(Student t with n - 1 degrees of freedom; `(n=1)`: a single seed, no interval). "
+        "Path RMSE: distance to the expected path; ATE RMSE: distance to ground truth "
+        "(— without it); NEES in 95% bounds: the fraction of steps whose position NEES lies "
+        "inside the two-sided 95% chi-square(2) bounds [0.051, 7.38] (0.95 for a consistent "
+        "filter); filter time: estimator time per run, excluding I/O."
+    )
+    for ds_i, (_ds_id, runs) in enumerate(runs_all.groupby("dataset_id", sort=False)):
+        _dataset_section(doc, runs, runs_all, fig_dir, ds_i, base)
+    return doc, col
+
+
+def _dataset_section(
+    doc: Doc, runs: pd.DataFrame, all_runs: pd.DataFrame, fig_dir: Path, ds_i: int, base: Path
+) -> None:
+    title = _dataset_title(runs, all_runs)
+    doc.heading(f"Dataset: {title}")
+    table = comparison_table(runs)
+    doc.heading("Comparison", 3)
+    doc.table(format_table(table))
+    tag = f"ds{ds_i + 1}"
+
+    curves, refs = fig6_curves(table)
+    if curves:
+        fig, ax = rf.new_figure(8.0, 4.8)
+        rf.plot_particles_vs_rmse(ax, curves, refs)
+        ax.set_title(f"Particles vs path RMSE on {title} (mean and 95% CI over seeds)", fontsize=10)
+        rel = f"{FIGURES_DIR}/{tag}_particles_vs_rmse.png"
+        png = rf.save_png(fig, fig_dir / Path(rel).name)
+        doc.heading("Particles against path RMSE (the report's Fig. 6)", 3)
+        doc.figure(rel, png, "Number of particles against path RMSE, mean over seeds with 95% CI")
+
+    best = _best_runs(runs)
+    if len(best):
+        tracks, first = [], None
+        for i, (_, r) in enumerate(best.iterrows()):
+            res = load_run(base / r["run_dir"])
+            first = first or res
+            tracks.append(
+                rf.Track(
+                    label=f"{_describe_run(r)}: path RMSE {r['path_rmse']:.3f} m",
+                    xy=res.arrays["means"][:, :2],
+                    color=rf.color_for(str(r["estimator"]), i),
+                )
+            )
+        assert first is not None
+        a = first.arrays
+        fig, ax = rf.new_figure(7.5, 8.0)
+        rf.plot_tracks(
+            ax,
+            tracks,
+            expected_path=a["expected_path"],
+            gps=a.get("gps"),
+            truth=a.get("truth"),
+            landmarks=a.get("landmarks"),
+        )
+        ax.set_title(f"Best run of each estimator on {title}", fontsize=10)
+        rel = f"{FIGURES_DIR}/{tag}_best_trajectories.png"
+        png = rf.save_png(fig, fig_dir / Path(rel).name)
+        doc.heading("Trajectories of the best run of each estimator", 3)
+        doc.figure(rel, png, "Best run (lowest path RMSE) of each estimator over path and GPS")
+
+    curves_t = _running_curves(runs, table, base)
+    if curves_t:
+        fig, ax = rf.new_figure(8.0, 4.5)
+        rf.plot_running(ax, curves_t)
+        ax.set_title(f"Running path RMSE (eq. 6) on {title}", fontsize=10)
+        rel = f"{FIGURES_DIR}/{tag}_running_rmse.png"
+        png = rf.save_png(fig, fig_dir / Path(rel).name)
+        doc.heading("Running RMSE over time", 3)
+        caption = (
+            "Running path RMSE of the best variant (lowest mean path RMSE) of each estimator "
+            "and start: mean over seeds with 95% CI"
+        )
+        doc.figure(rel, png, caption)
+
+    doc.heading("Configurations and rerun commands", 3)
+    common = _common_config(runs)
+    doc.para(
+        "Settings shared by every row of this table (the full config of each run is in its "
+        "`metrics.json` and in `results.csv`):"
+    )
+    doc.code(yaml.safe_dump({k: _to_builtin(v) for k, v in common.items()}, sort_keys=True), "yaml")
+    lines = []
+    ignored = tuple(f"config.{k}" for k in _PARTICLE_KEYS)
+    for i, (_, row) in enumerate(table.iterrows()):
+        sel = runs[runs["variant"] == row["variant"]]
+        diffs = {
+            c.removeprefix("config."): _to_builtin(sel[c].iloc[0])
+            for c in sel.columns
+            if c.startswith("config.")
+            and c.removeprefix("config.") not in common
+            and not c.startswith(("config.seed", "config.output"))
+            and not _missing(sel[c].iloc[0])
+            and not (_missing(row["particles"]) and c.startswith(ignored))
+        }
+        cmd = rerun_command(
+            [json.loads(o) if isinstance(o, str) else None for o in sel["overrides"]]
+        )
+        seeds = ",".join(str(s) for s in row["seeds"])
+        what = ", ".join(f"{k}={v}" for k, v in diffs.items()) or "(the shared settings)"
+        lines.append(f"# row {i + 1}: {what}; seeds {seeds}")
+        missing = f"{sel['run_dir'].iloc[0]}/metrics.json"
+        lines.append(cmd or f"# (no .hydra/overrides.yaml saved: its config is in {missing})")
+    doc.code("\n".join(lines), "sh")
+
+
+def _running_curves(runs: pd.DataFrame, table: pd.DataFrame, base: Path) -> list[rf.Curve]:
+    curves = []
+    for i, (est, sub) in enumerate(table.groupby("estimator", sort=True)):
+        for start, sub2 in sub.groupby("start", sort=True):
+            best = sub2.sort_values("path_rmse_mean").iloc[0]
+            sel = runs[runs["variant"] == best["variant"]]
+            series, t = [], None
+            for d in sel["run_dir"]:
+                steps = pd.read_csv(base / d / STEPS_FILE, usecols=["t", "running_rmse"])
+                series.append(steps["running_rmse"].to_numpy())
+                t = steps["t"].to_numpy() if t is None or len(steps) < len(t) else t
+            if not series or t is None:
+                continue
+            mean, lo, hi = rf.band_over_runs(series)
+            n = len(mean)
+            what = str(est)
+            if not _missing(best["particles"]):
+                what += f" ({best['particles']} particles)"
+            curves.append(
+                rf.Curve(
+                    label=f"{what}, {start} start, {len(series)} seeds",
+                    x=t[:n] - t[0],
+                    mean=mean,
+                    lo=lo,
+                    hi=hi,
+                    color=rf.color_for(str(est), i),
+                    style=rf.START_STYLES.get(str(start), "-"),
+                )
+            )
+    return curves
+
+
+def write_report(sweep_dir: str | Path) -> ReportPaths:
+    """Write ``results.csv``, ``report.md`` (+ ``report_figures/``) and ``report.html``."""
+    base = Path(sweep_dir)
+    doc, col = build_report(base)
+    csv_path, md_path, html_path = base / RESULTS_CSV, base / REPORT_MD, base / REPORT_HTML
+    atomic_write_text(csv_path, col.runs.to_csv(index=False))
+    atomic_write_text(md_path, doc.to_markdown())
+    atomic_write_text(html_path, doc.to_html())
+    return ReportPaths(csv=csv_path, markdown=md_path, html=html_path, n_runs=len(col.runs))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.report",
+        description="Comparison report (results.csv, report.md, report.html) of saved runs.",
+    )
+    parser.add_argument("sweep_dir", type=Path, help="a sweep directory (or any tree of runs)")
+    args = parser.parse_args(argv)
+    try:
+        paths = write_report(args.sweep_dir)
+    except EstimationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    print(f"report of {paths.n_runs} runs: {paths.html}\n  {paths.markdown}\n  {paths.csv}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
