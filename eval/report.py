@@ -225,25 +225,51 @@ def comparison_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame
             d[m] = np.nan
         d[m] = pd.to_numeric(d[m], errors="coerce")
     table = ci_table(d, [*DESCRIBE, "other", "variant"], metrics, confidence)
-    seeds = {v: sorted(int(x) for x in g["seed"]) for v, g in d.groupby("variant", sort=False)}
-    table["seeds"] = [seeds[v] for v in table["variant"]]
+    groups = dict(list(d.groupby("variant", sort=False)))
+    table["seeds"] = [sorted(int(x) for x in groups[v]["seed"]) for v in table["variant"]]
+    table["identical_seeds"] = [_identical_results(groups[v]) for v in table["variant"]]
     order = ["estimator", "resampler", "extractor", "models", "other", "start", "particles"]
     return table.sort_values(order, na_position="last", kind="stable").reset_index(drop=True)
 
 
+#: Metrics that are results of the estimate (not timings): equal over seeds = deterministic.
+RESULT_METRICS = ("path_rmse", "ate_rmse", "nees_in_bounds")
+
+
+def _identical_results(runs: pd.DataFrame) -> bool:
+    """Whether several seeds gave exactly the same results (a deterministic estimator, such
+    as a Kalman filter: its "seeds" repeat one run, and an interval over them means nothing)."""
+    if len(runs) < 2:
+        return False
+    cols = [runs[m].dropna() for m in RESULT_METRICS if m in runs]
+    return all(c.nunique() <= 1 for c in cols) and any(len(c) for c in cols)
+
+
 def format_table(table: pd.DataFrame) -> pd.DataFrame:
-    """The comparison table as strings: ``mean [lo, hi]`` cells, ``—`` where not applicable."""
+    """The comparison table as strings: ``mean [lo, hi]`` cells, ``—`` where not applicable;
+    rows whose seeds gave identical results show the value once (``all N seeds equal``)."""
     out = pd.DataFrame({"#": range(1, len(table) + 1)})
     for c in DESCRIBE:
         out[c] = [("—" if _missing(v) else str(v)) for v in table[c]]
     if table["other"].astype(bool).any():
         out["other settings"] = table["other"].tolist()
     out["seeds"] = table["runs"].tolist()
+    same = table["identical_seeds"] if "identical_seeds" in table else [False] * len(table)
     for m, heading, digits in TABLE_METRICS:
-        out[heading] = [
-            format_ci(a, b, c, digits)
-            for a, b, c in zip(table[f"{m}_mean"], table[f"{m}_lo"], table[f"{m}_hi"], strict=True)
-        ]
+        cells = []
+        for a, b, c, n, eq in zip(
+            table[f"{m}_mean"],
+            table[f"{m}_lo"],
+            table[f"{m}_hi"],
+            table[f"{m}_n"],
+            same,
+            strict=True,
+        ):
+            if eq and m in RESULT_METRICS and math.isfinite(a):
+                cells.append(f"{a:.{digits}f} (all {n} seeds equal)")
+            else:
+                cells.append(format_ci(a, b, c, digits))
+        out[heading] = cells
     return out
 
 
@@ -272,9 +298,12 @@ def _sweep_value(values: list[str]) -> str:
     return ",".join(str(i) for i in ints)
 
 
-def rerun_command(override_lists: Sequence[Sequence[str] | None]) -> str | None:
+def rerun_command(
+    override_lists: Sequence[Sequence[str] | None], drop: Sequence[str] = ()
+) -> str | None:
     """One command that reruns a set of runs from their Hydra overrides: a single run, or a
-    multirun (``-m``) over the keys whose values differ (usually ``seed``)."""
+    multirun (``-m``) over the keys whose values differ (usually ``seed``). Overrides of the
+    keys in ``drop`` (and their subkeys) are left out."""
     if not override_lists or any(o is None for o in override_lists):
         return None
     values: dict[str, list[str]] = {}
@@ -282,7 +311,8 @@ def rerun_command(override_lists: Sequence[Sequence[str] | None]) -> str | None:
         assert ovs is not None
         for ov in ovs:
             key, sep, val = ov.partition("=")
-            if not sep:
+            bare = key.lstrip("+~")
+            if not sep or any(bare == k or bare.startswith(f"{k}.") for k in drop):
                 continue
             values.setdefault(key, [])
             if val not in values[key]:
@@ -307,7 +337,7 @@ def _family_label(row: pd.Series, parts: Sequence[str]) -> str:
 
 def fig6_curves(
     table: pd.DataFrame, metric: str = "path_rmse"
-) -> tuple[list[rf.Curve], list[tuple[str, float, float, float, str | None]]]:
+) -> tuple[list[rf.Curve], list[rf.Reference]]:
     """Fig. 6 from a :func:`comparison_table`: one curve per particle-filter family and start
     (particles on x), and horizontal references for estimators without particles."""
     pf = table[table["particles"].notna()]
@@ -323,7 +353,11 @@ def fig6_curves(
             single = len(fam_names) == 1
             curves.append(
                 rf.Curve(
-                    label=f"{start} start" if single else f"{fam}, {start} start",
+                    label=(
+                        f"{sel['estimator'].iloc[0]}, {start} start"
+                        if single
+                        else f"{fam}, {start} start"
+                    ),
                     x=sel["particles"].to_numpy(dtype=float),
                     mean=sel[f"{metric}_mean"].to_numpy(dtype=float),
                     lo=sel[f"{metric}_lo"].to_numpy(dtype=float),
@@ -332,16 +366,17 @@ def fig6_curves(
                     style=rf.START_STYLES.get(start, "-"),
                 )
             )
-    refs: list[tuple[str, float, float, float, str | None]] = []
+    refs: list[rf.Reference] = []
     for _, r in table[table["particles"].isna()].iterrows():
         label = f"{r['estimator']}, {r['start']} start" + (f", {r['other']}" if r["other"] else "")
         refs.append(
-            (
-                label,
-                float(r[f"{metric}_mean"]),
-                float(r[f"{metric}_lo"]),
-                float(r[f"{metric}_hi"]),
-                None,
+            rf.Reference(
+                label=label,
+                mean=float(r[f"{metric}_mean"]),
+                lo=float(r[f"{metric}_lo"]),
+                hi=float(r[f"{metric}_hi"]),
+                color=rf.color_for(str(r["estimator"]), len(refs) + 5),
+                style=rf.REF_STYLES.get(str(r["start"]), ":"),
             )
         )
     return curves, refs
@@ -536,7 +571,11 @@ def build_report(
         "Path RMSE: distance to the expected path; ATE RMSE: distance to ground truth "
         "(— without it); NEES in 95% bounds: the fraction of steps whose position NEES lies "
         "inside the two-sided 95% chi-square(2) bounds [0.051, 7.38] (0.95 for a consistent "
-        "filter); filter time: estimator time per run, excluding I/O."
+        "filter); filter time: estimator time per run, excluding I/O. The intervals cover the "
+        "estimators' own randomness (their seeds) on each fixed dataset, not variation between "
+        "datasets. `(all N seeds equal)`: the seeds gave identical results (a deterministic "
+        "estimator such as a Kalman filter), so the value is that of one run and no interval "
+        "is given."
     )
     for ds_i, (_ds_id, runs) in enumerate(runs_all.groupby("dataset_id", sort=False)):
         _dataset_section(doc, runs, runs_all, fig_dir, ds_i, base)
@@ -574,6 +613,7 @@ def _dataset_section(
                     label=f"{_describe_run(r)}: path RMSE {r['path_rmse']:.3f} m",
                     xy=res.arrays["means"][:, :2],
                     color=rf.color_for(str(r["estimator"]), i),
+                    lw=max(2.8 - 0.7 * i, 1.0),  # earlier, wider: overlapping tracks stay visible
                 )
             )
         assert first is not None
@@ -628,7 +668,8 @@ def _dataset_section(
             and not (_missing(row["particles"]) and c.startswith(ignored))
         }
         cmd = rerun_command(
-            [json.loads(o) if isinstance(o, str) else None for o in sel["overrides"]]
+            [json.loads(o) if isinstance(o, str) else None for o in sel["overrides"]],
+            drop=_PARTICLE_KEYS if _missing(row["particles"]) else (),
         )
         seeds = ",".join(str(s) for s in row["seeds"])
         what = ", ".join(f"{k}={v}" for k, v in diffs.items()) or "(the shared settings)"
@@ -665,6 +706,7 @@ def _running_curves(runs: pd.DataFrame, table: pd.DataFrame, base: Path) -> list
                     hi=hi,
                     color=rf.color_for(str(est), i),
                     style=rf.START_STYLES.get(str(start), "-"),
+                    lw=max(2.8 - 0.7 * i, 1.0),
                 )
             )
     return curves

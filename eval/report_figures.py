@@ -31,6 +31,7 @@ from datasets.atomic import atomic_write_bytes
 DPI = 110
 START_COLORS = {"known": "tab:blue", "unknown": "tab:orange"}
 START_STYLES = {"known": "-", "unknown": "--"}
+REF_STYLES = {"known": ":", "unknown": "-."}
 ESTIMATOR_COLORS = {"pf": "tab:blue", "ekf": "tab:red", "ukf": "tab:purple"}
 _CYCLE = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -77,11 +78,24 @@ class Curve:
     hi: np.ndarray
     color: str | None = None
     style: str = "-"
+    lw: float = 1.6
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A horizontal reference (an estimator without particles) with its confidence band."""
+
+    label: str
+    mean: float
+    lo: float
+    hi: float
+    color: str | None = None
+    style: str = ":"
 
 
 def _band(ax: Axes, c: Curve, marker: str | None) -> None:
     (line,) = ax.plot(
-        c.x, c.mean, c.style, color=c.color, marker=marker, ms=4, lw=1.6, label=c.label
+        c.x, c.mean, c.style, color=c.color, marker=marker, ms=4, lw=c.lw, label=c.label
     )
     ok = np.isfinite(c.lo) & np.isfinite(c.hi)
     if ok.any():
@@ -92,22 +106,24 @@ def _band(ax: Axes, c: Curve, marker: str | None) -> None:
 def plot_particles_vs_rmse(
     ax: Axes,
     curves: Sequence[Curve],
-    references: Sequence[tuple[str, float, float, float, str | None]] = (),
+    references: Sequence[Reference] = (),
     *,
     ylabel: str = "path RMSE [m]",
 ) -> None:
     """The report's Fig. 6: particles (log x) against RMSE, mean with 95% CI bands per curve;
-    ``references`` (label, mean, lo, hi, color) are estimators without particles (EKF, UKF),
-    drawn as horizontal lines with their band."""
+    ``references`` are estimators without particles (EKF, UKF), drawn as horizontal lines
+    with their band."""
     values: list[float] = []
     for c in curves:
         _band(ax, c, marker="o")
         values += [*c.mean, *c.lo[np.isfinite(c.lo)], *c.hi[np.isfinite(c.hi)]]
-    for i, (label, mean, lo, hi, color) in enumerate(references):
-        line = ax.axhline(mean, color=color or color_for(label, i + 5), ls=":", lw=1.6, label=label)
-        if math.isfinite(lo) and math.isfinite(hi):
-            ax.axhspan(lo, hi, color=line.get_color(), alpha=0.12, lw=0)
-        values += [mean]
+    for i, r in enumerate(references):
+        line = ax.axhline(
+            r.mean, color=r.color or color_for(r.label, i + 5), ls=r.style, lw=1.6, label=r.label
+        )
+        if math.isfinite(r.lo) and math.isfinite(r.hi) and r.hi > r.lo:
+            ax.axhspan(r.lo, r.hi, color=line.get_color(), alpha=0.12, lw=0)
+        values += [r.mean]
     ax.set_xscale("log")
     _maybe_log_y(ax, values)
     ax.set_xlabel("number of particles (log scale)")
@@ -139,6 +155,7 @@ class Track:
     label: str
     xy: np.ndarray
     color: str | None = None
+    lw: float = 1.3
 
 
 def plot_tracks(
@@ -158,7 +175,7 @@ def plot_tracks(
     if truth is not None and np.isfinite(truth).any():
         ax.plot(truth[:, 0], truth[:, 1], "-", color="tab:green", lw=1, label="ground truth")
     for tr in tracks:
-        ax.plot(tr.xy[:, 0], tr.xy[:, 1], "-", color=tr.color, lw=1.3, alpha=0.9, label=tr.label)
+        ax.plot(tr.xy[:, 0], tr.xy[:, 1], "-", color=tr.color, lw=tr.lw, alpha=0.9, label=tr.label)
     if landmarks is not None and len(landmarks):
         ax.plot(landmarks[:, 0], landmarks[:, 1], "r^", ms=8, label="landmark")
     ax.set_aspect("equal", adjustable="datalim")

@@ -168,3 +168,31 @@ def test_band_over_runs_matches_mean_ci() -> None:
         ci = mean_ci([a[k], b[k]])
         assert mean[k] == pytest.approx(ci.mean)
         assert lo[k] == pytest.approx(ci.lo) and hi[k] == pytest.approx(ci.hi)
+
+
+def test_identical_seeds_show_one_value_not_a_zero_width_interval() -> None:
+    rows = [
+        {
+            "dataset_id": "d",
+            "estimator": "ekf",
+            "resampler": None,
+            "extractor": None,
+            "models": "seed / seed",
+            "particles": None,
+            "start": "known",
+            "seed": s,
+            "path_rmse": 0.036,
+            "ate_rmse": 0.096,
+            "nees_in_bounds": 0.39,
+            "runtime_s": 1.0 + 0.1 * s,
+            "variant": "ekf",
+        }
+        for s in range(3)
+    ]
+    df = pd.DataFrame(rows)
+    df["particles"] = df["particles"].astype("Int64")
+    shown = format_table(comparison_table(df)).iloc[0]
+    assert shown["path RMSE [m]"] == "0.036 (all 3 seeds equal)"
+    assert shown["NEES in 95% bounds"] == "0.39 (all 3 seeds equal)"
+    # timings do vary: they keep their interval (mean 1.1, s 0.1, t(0.975, 2) = 4.3027)
+    assert shown["filter time [s]"] == "1.100 [0.852, 1.348]"
