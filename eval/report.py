@@ -562,8 +562,9 @@ def build_report(
         )
     if n_dupes:
         doc.para(
-            f"{n_dupes} runs repeat another run exactly (an estimator without particles run at "
-            "several particle settings with the same seed) and are counted once."
+            f"{n_dupes} runs repeat another run's config and seed (an estimator without "
+            "particles run at several particle counts, or the same run in two directories) "
+            "and are counted once."
         )
     doc.para(
         "Cells are the mean over seeds with its 95% confidence interval `[lo, hi]` "
