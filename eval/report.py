@@ -576,7 +576,8 @@ def build_report(
         "estimators' own randomness (their seeds) on each fixed dataset, not variation between "
         "datasets. `(all N seeds equal)`: the seeds gave identical results (a deterministic "
         "estimator such as a Kalman filter), so the value is that of one run and no interval "
-        "is given."
+        "is given. A lower bound below 0 is what the t-interval gives for few, spread-out "
+        "seeds: the data do not bound the mean from below; run more seeds."
     )
     for ds_i, (_ds_id, runs) in enumerate(runs_all.groupby("dataset_id", sort=False)):
         _dataset_section(doc, runs, runs_all, fig_dir, ds_i, base)
