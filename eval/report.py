@@ -577,7 +577,9 @@ def build_report(
         "datasets. `(all N seeds equal)`: the seeds gave identical results (a deterministic "
         "estimator such as a Kalman filter), so the value is that of one run and no interval "
         "is given. A lower bound below 0 is what the t-interval gives for few, spread-out "
-        "seeds: the data do not bound the mean from below; run more seeds."
+        "seeds: the data do not bound the mean from below; run more seeds. Filter times are "
+        "measured as the runs ran, in parallel with each other and whatever else the machine "
+        "did: compare them within one sweep only (speed is measured by the benchmarks)."
     )
     for ds_i, (_ds_id, runs) in enumerate(runs_all.groupby("dataset_id", sort=False)):
         _dataset_section(doc, runs, runs_all, fig_dir, ds_i, base)

@@ -258,3 +258,19 @@ def test_sweep_progress_counts_finished_runs(tmp_path: Path) -> None:
         (tmp_path / name / "metrics.json").write_text("{}")
     bar.close()
     assert bar.count == 3 and count_finished(tmp_path) == 4
+
+
+def test_estimator_sweep_comparison_table(tmp_path: Path) -> None:
+    sd = tmp_path / "s"
+    proc = sweep(sd, "estimator=pf,ekf", "particles=10,20", "seed=0,1", *SMALL, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    md = (sd / REPORT_MD).read_text()
+    rows = [ln for ln in md.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    # the EKF ignores particles: its 4 runs are one row of 2 seeds (2 repeats counted once)
+    assert [r.split("|")[2].strip() for r in rows] == ["ekf", "pf", "pf"]
+    ekf = [c.strip() for c in rows[0].strip("|").split("|")]
+    assert ekf[2:6] == ["—", "—", "seed / seed", "—"] and ekf[7] == "2"
+    assert ekf[8].endswith("(all 2 seeds equal)")  # deterministic: no fake interval
+    assert "2 runs repeat another run's config and seed" in md
+    # its rerun command leaves out the particle count it ignores
+    assert "python -m eval -m estimator=ekf seed=0,1 dataset=sim dataset.n_steps=300" in md
