@@ -44,6 +44,7 @@ def swept(tmp_path_factory: pytest.TempPathFactory) -> Path:
     proc = sweep(root / "s", *SWEEP, cwd=root)
     assert proc.returncode == 0, proc.stderr
     assert "report: " in proc.stdout  # the callback wrote the report at the end
+    (root / "stderr.txt").write_text(proc.stderr)
     return root / "s"
 
 
@@ -196,12 +197,13 @@ def test_joblib_and_submitit_local_launchers(tmp_path: Path) -> None:
         assert "report: " in proc.stdout and len(pd.read_csv(sd / RESULTS_CSV)) == 2
         if launcher == "submitit_local":
             assert (sd / ".submitit").is_dir()  # it really went through submitit
-        before = [(d / "metrics.json").stat().st_mtime_ns for d in dirs]
-        again = sweep(
-            sd, f"hydra/launcher={launcher}", *extra, "particles=10,20", *SMALL, cwd=tmp_path
-        )
-        assert again.returncode == 0, again.stderr  # resumed: both runs skipped in the workers
-        assert [(d / "metrics.json").stat().st_mtime_ns for d in dirs] == before
+    # resume through submitit too: the skip happens in its worker processes
+    before = [(d / "metrics.json").stat().st_mtime_ns for d in dirs]
+    again = sweep(sd, "hydra/launcher=submitit_local", "particles=10,20", *SMALL, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert [(d / "metrics.json").stat().st_mtime_ns for d in dirs] == before
+    logs = [p.read_text() for p in (sd / ".submitit").rglob("*_log.out")]
+    assert sum(log.count("skipped: ") for log in logs) == 2  # the jobs ran and skipped
 
 
 def test_slurm_launcher_config_composes(tmp_path: Path) -> None:
@@ -216,7 +218,7 @@ def test_slurm_launcher_config_composes(tmp_path: Path) -> None:
     assert launcher["timeout_min"] == 30 and launcher["array_parallelism"] == 64
 
 
-def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
+def test_progress_only_on_a_terminal(tmp_path: Path, swept: Path) -> None:
     assert progress_enabled("auto", stream=open(os.devnull, "w")) is False  # noqa: SIM115
     assert progress_enabled(True) and not progress_enabled(False)
     # the sweep bar under a pseudo-terminal: the counts of finished runs appear
@@ -243,9 +245,9 @@ def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
     assert proc.wait(timeout=120) == 0
     err = b"".join(chunks).decode(errors="replace")
     assert "sweep:" in err and "2/2" in err
-    # not a terminal: no bar at all
-    quiet = sweep(tmp_path / "q", "particles=10", "seed=0,1", *SMALL, cwd=tmp_path)
-    assert quiet.returncode == 0 and "sweep:" not in quiet.stderr and "it/s" not in quiet.stderr
+    # not a terminal (the fixture's sweep): no bar at all, neither the sweep's nor a run's
+    quiet = (swept.parent / "stderr.txt").read_text()
+    assert "sweep:" not in quiet and "run/s" not in quiet and "step/s" not in quiet
 
 
 def test_sweep_progress_counts_finished_runs(tmp_path: Path) -> None:
