@@ -739,7 +739,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EstimationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
-    print(f"report of {paths.n_runs} runs: {paths.html}\n  {paths.markdown}\n  {paths.csv}")
+    runs = "run" if paths.n_runs == 1 else "runs"
+    print(f"report of {paths.n_runs} {runs}: {paths.html}\n  {paths.markdown}\n  {paths.csv}")
     return 0
 
 
