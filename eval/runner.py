@@ -29,13 +29,34 @@ def make_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed))
 
 
+def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
+    """Kalman filters' NIS: mean NIS per degree of freedom (1 if consistent) and the fraction of
+    updates inside the two-sided 95 % chi-square bounds (0.95 if consistent); null otherwise."""
+    if fr.nis is None or fr.nis_dof is None:
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+    ok = np.isfinite(fr.nis) & (fr.nis_dof > 0)
+    if not np.any(ok):
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+    from scipy.stats import chi2
+
+    nis, dof = fr.nis[ok], fr.nis_dof[ok]
+    inside = (nis >= chi2.ppf(0.025, dof)) & (nis <= chi2.ppf(0.975, dof))
+    return {
+        "nis_mean_per_dof": float(np.sum(nis) / np.sum(dof)),
+        "nis_in_bounds": float(np.mean(inside)),
+    }
+
+
 def summarize(
     cfg: dict[str, Any], episode: Episode, fr: FilterResult, state_pose: tuple[int, int, int]
 ) -> tuple[dict[str, Any], pd.DataFrame]:
     """Metrics dict and the per-step table of a finished filter run."""
     ix, iy, iyaw = state_pose
     pose = fr.means[:, [ix, iy, iyaw]]
-    path_err = metrics.path_error(pose, episode.scenario.expected_path)
+    expected = episode.scenario.expected_path
+    path_err = (
+        metrics.path_error(pose, expected) if expected is not None else np.full(fr.n_steps, np.nan)
+    )
     has_truth = episode.has_truth
     truth = episode.truth if has_truth else None
     ate_err = metrics.ate(pose, truth) if truth is not None else np.full(fr.n_steps, np.nan)
@@ -54,6 +75,13 @@ def summarize(
     est_name = cfg["estimator"]["name"]
     is_pf = est_name in wiring.PARTICLE_ESTIMATORS
     ll = fr.log_likelihood[np.isfinite(fr.log_likelihood)]
+    n_rows = int(
+        sum(
+            len(m)
+            for m, ok in zip(episode.measurements, np.isfinite(fr.log_likelihood), strict=True)
+            if ok
+        )
+    )
     m: dict[str, Any] = {
         "estimator": est_name,
         "dataset": episode.name,
@@ -65,9 +93,22 @@ def summarize(
         "measurement": cfg["measurement"]["name"],
         "start": cfg["start"]["kind"],
         "seed": cfg["seed"],
-        "path_rmse": metrics.rmse(path_err),
+        "path_rmse": metrics.rmse(path_err) if expected is not None else None,
         "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,
+        "gps_rmse": (
+            metrics.rmse(metrics.ate(pose, episode.gps))
+            if episode.gps is not None and np.isfinite(episode.gps).any()
+            else None
+        ),
         "heading_rmse": metrics.rmse(head_err) if truth is not None else None,
+        "converged_after_s": (
+            metrics.convergence_time(ate_err, fr.t) if truth is not None else None
+        ),
+        "ate_time_above_0_5m": (
+            metrics.time_fraction(ate_err > 0.5, fr.t, np.isfinite(ate_err))
+            if truth is not None
+            else None
+        ),
         "nees_mean": float(np.mean(finite_nees)) if finite_nees.size else None,
         "nees_in_bounds": (
             float(np.mean((finite_nees >= CHI2_2_LO) & (finite_nees <= CHI2_2_HI)))
@@ -75,6 +116,8 @@ def summarize(
             else None
         ),
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
+        **_nis_metrics(fr),
+        "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
         "n_updates": int(fr.updated.sum()),
         "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
         "recoveries": int(fr.recovered.sum()),
@@ -98,6 +141,7 @@ def summarize(
             "resampled": fr.resampled,
             "updated": fr.updated,
             "log_likelihood": fr.log_likelihood,
+            "nis": fr.nis if fr.nis is not None else np.full(fr.n_steps, np.nan),
             "recovered": fr.recovered,
             "step_time_ms": fr.step_time * 1e3,
         }
@@ -121,9 +165,10 @@ def belief_arrays(
         "covs": fr.covs,
         "pose": fr.means[:, idx],
         "pose_indices": np.asarray(pose_indices, dtype=np.int64),
-        "expected_path": episode.scenario.expected_path,
         "landmarks": episode.scenario.landmarks,
     }
+    if episode.scenario.expected_path is not None:
+        arrays["expected_path"] = episode.scenario.expected_path
     if episode.truth is not None:
         arrays["truth"] = episode.truth
     if episode.gps is not None:
@@ -196,9 +241,12 @@ def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:
     if m.get("particles"):
         what += f" ({m['particles']} particles, {m['resampler']}, {m['extractor']})"
     ate = "n/a (no ground truth)" if m["ate_rmse"] is None else f"{m['ate_rmse']:.4f} m"
+    path = "n/a (no expected path)" if m["path_rmse"] is None else f"{m['path_rmse']:.4f} m"
+    if m.get("heading_rmse") is not None:
+        ate += f" | heading RMSE {m['heading_rmse']:.4f} rad"
     return (
         f"{what}, {m['start']} start, seed {m['seed']} on {m['dataset']} ({m['n_steps']} steps)\n"
-        f"  path RMSE {m['path_rmse']:.4f} m | ATE RMSE {ate} | "
+        f"  path RMSE {path} | ATE RMSE {ate} | "
         f"filter time {m['runtime_s']:.2f} s\n"
         f"  outputs: {out_dir}"
     )

@@ -93,9 +93,39 @@ def _dataset_sim(params: dict[str, Any]) -> Episode:
     return simulate_episode(construct(SimConfig, p, "dataset (sim)"), seed=seed)
 
 
+def _dataset_e205(params: dict[str, Any]) -> Episode:
+    from datasets.e205 import load_e205
+
+    allowed = {"path", "time_base", "fixed_dt", "nominal_dt", "gps_lag"}
+    unknown = sorted(set(params) - allowed)
+    if unknown:
+        raise ConfigError(f"dataset (e205): unknown key(s) {unknown}; valid: {sorted(allowed)}")
+    path = params.get("path")
+    if not path:
+        raise ConfigError("dataset (e205): set dataset.path=FILE (a raw *_filtered.csv lab log)")
+    opts = {k: params[k] for k in sorted(allowed - {"path"}) if k in params}
+    return load_e205(Path(path), **opts)
+
+
+def _dataset_mrclam(params: dict[str, Any]) -> Episode:
+    from datasets.mrclam import MrclamOptions, load_mrclam
+
+    p = dict(params)
+    root = p.pop("root", None)
+    if not root:
+        raise ConfigError("dataset (mrclam): set dataset.root=DIR (the MRCLAM_Dataset6 folder)")
+    robot = p.pop("robot", 1)
+    opts = construct(MrclamOptions, p, "dataset (mrclam)")
+    return load_mrclam(Path(root), robot=robot, options=opts)
+
+
+#: Dataset adapters: ``name -> builder(params) -> Episode`` (``params``: the ``dataset`` group
+#: without ``name``). To add a dataset, register a function here and add configs/dataset/NAME.yaml.
 DATASETS: dict[str, Callable[[dict[str, Any]], Episode]] = {
     "csv": _dataset_csv,
     "sim": _dataset_sim,
+    "e205": _dataset_e205,
+    "mrclam": _dataset_mrclam,
 }
 
 
@@ -110,6 +140,11 @@ def build_dataset(params: dict[str, Any]) -> Episode:
 def _motion_seed(params: dict[str, Any], episode: Episode) -> MotionModel:
     p = dict(params)
     if p.get("mean_speed") is None:
+        if not episode.scenario.has_expected_path:
+            raise ConfigError(
+                "motion (seed): eq. (2) needs an expected path; set motion.mean_speed "
+                "or use a motion model for this dataset (e.g. motion=unicycle)"
+            )
         p["mean_speed"] = seed_mean_speed(
             episode.scenario.path_length, episode.n_steps, episode.nominal_dt
         )
@@ -140,6 +175,30 @@ def _landmark_params(params: dict[str, Any], episode: Episode) -> dict[str, Any]
     return p
 
 
+def _motion_unicycle(params: dict[str, Any], episode: Episode) -> MotionModel:
+    from models.odometry import UnicycleOdometry
+
+    return construct(UnicycleOdometry, dict(params), "motion (unicycle)")
+
+
+def _measurement_range_bearing(
+    params: dict[str, Any], episode: Episode, motion: MotionModel
+) -> MeasurementModel:
+    from models.range_bearing import RangeBearingMeasurement
+
+    p = dict(params)
+    if p.get("landmarks") is None:
+        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in episode.scenario.landmarks)
+    else:
+        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in p["landmarks"])
+    return construct(
+        RangeBearingMeasurement,
+        p,
+        "measurement (range_bearing)",
+        state_space=motion.state_space,
+    )
+
+
 def _measurement_seed(
     params: dict[str, Any], episode: Episode, motion: MotionModel
 ) -> MeasurementModel:
@@ -166,11 +225,34 @@ MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {
     "seed": _motion_seed,
     "speed_state": _motion_speed_state,
     "imu_accel": _motion_imu_accel,
+    "unicycle": _motion_unicycle,
 }
 MEASUREMENTS: dict[str, Callable[[dict[str, Any], Episode, MotionModel], MeasurementModel]] = {
     "seed": _measurement_seed,
     "lidar_frame": _measurement_lidar_frame,
+    "range_bearing": _measurement_range_bearing,
 }
+
+#: The sensor suite (``Episode.kind``) each model is written for. A dataset adapter sets its
+#: episode's kind; a model is only built on an episode of its kind (a clear error otherwise).
+MODEL_KINDS: dict[str, str] = {
+    "seed": "pylon",
+    "speed_state": "pylon",
+    "imu_accel": "pylon",
+    "lidar_frame": "pylon",
+    "unicycle": "odometry_range_bearing",
+    "range_bearing": "odometry_range_bearing",
+}
+
+
+def _check_kind(group: str, name: str, episode: Episode) -> None:
+    kind = MODEL_KINDS.get(name)
+    if kind is not None and kind != episode.kind:
+        fits = sorted(n for n, k in MODEL_KINDS.items() if k == episode.kind)
+        raise ConfigError(
+            f"{group}={name} is for '{kind}' data, but dataset {episode.name!r} is "
+            f"'{episode.kind}'; models for it: {', '.join(fits) or 'none registered'}"
+        )
 
 
 # -- estimators -------------------------------------------------------------------------------
@@ -240,7 +322,9 @@ PARTICLE_ESTIMATORS = {"pf"}
 
 def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
     """``start=known``: the scenario's start pose. ``start=unknown``: the expected path's
-    bounding box plus ``margin`` (m), yaw from the first compass reading."""
+    bounding box (or, without one, the scenario's ``area``, else the landmarks' bounding box)
+    plus ``margin`` (m), yaw from the first compass reading (uniform when the dataset has no
+    compass: ``first_yaw`` is NaN)."""
     p = dict(params)
     kind = p.pop("kind", None)
     if kind == "known":
@@ -261,10 +345,23 @@ def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
     yaw_std = float(p.get("yaw_std", 0.0))
     if margin < 0 or yaw_std < 0:
         raise ConfigError(f"start: margin and yaw_std must be >= 0, got {margin}, {yaw_std}")
-    path = episode.scenario.expected_path
-    lo, hi = path.min(axis=0) - margin, path.max(axis=0) + margin
-    pose = np.array([*(lo + hi) / 2, episode.first_yaw])
-    return Prior(kind="unknown", pose=pose, box=(lo[0], hi[0], lo[1], hi[1]), yaw_std=yaw_std)
+    sc = episode.scenario
+    if sc.expected_path is not None:
+        lo, hi = sc.expected_path.min(axis=0) - margin, sc.expected_path.max(axis=0) + margin
+    elif sc.area is not None:
+        lo = np.array([sc.area[0], sc.area[2]]) - margin
+        hi = np.array([sc.area[1], sc.area[3]]) + margin
+    else:
+        lo, hi = sc.landmarks.min(axis=0) - margin, sc.landmarks.max(axis=0) + margin
+    no_compass = not np.isfinite(episode.first_yaw)
+    pose = np.array([*(lo + hi) / 2, 0.0 if no_compass else episode.first_yaw])
+    return Prior(
+        kind="unknown",
+        pose=pose,
+        box=(lo[0], hi[0], lo[1], hi[1]),
+        yaw_std=yaw_std,
+        yaw_uniform=no_compass,
+    )
 
 
 def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
@@ -272,8 +369,10 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
     est_name, est_opts = _pop_name(cfg["estimator"], "estimator")
     builder = _choose(ESTIMATORS, est_name, "estimator")
     motion_name, motion_params = _pop_name(cfg["motion"], "motion")
-    motion = _choose(MOTIONS, motion_name, "motion")(motion_params, episode)
     meas_name, meas_params = _pop_name(cfg["measurement"], "measurement")
+    _check_kind("motion", motion_name, episode)
+    _check_kind("measurement", meas_name, episode)
+    motion = _choose(MOTIONS, motion_name, "motion")(motion_params, episode)
     measurement = _choose(MEASUREMENTS, meas_name, "measurement")(meas_params, episode, motion)
     particles = cfg.get("particles")
     if (

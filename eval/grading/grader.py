@@ -51,6 +51,11 @@ def episode_for(test: TestSpec) -> Episode:
                 f"rubric test {test.number} ({test.name!r}): metric {test.metric} needs ground "
                 f"truth, and {episode.source} has none"
             )
+        if episode.scenario.expected_path is None:
+            raise GradingError(
+                f"rubric test {test.number} ({test.name!r}): grading needs a dataset with an "
+                f"expected path (the seed scenario's); {episode.source} has none"
+            )
         _EPISODES[key] = episode
     return _EPISODES[key]
 
@@ -64,7 +69,9 @@ def check_rubric(rubric: Rubric) -> None:
 def metric_value(name: str, poses: np.ndarray, episode: Episode) -> float:
     """The rubric metric ``name`` of ``(T, 3)`` reported poses on ``episode``."""
     if name == "path_rmse":
-        return metrics.rmse(metrics.path_error(poses, episode.scenario.expected_path))
+        path = episode.scenario.expected_path
+        assert path is not None  # checked by episode_for
+        return metrics.rmse(metrics.path_error(poses, path))
     truth = episode.truth
     assert truth is not None
     if name == "heading_rmse":
@@ -119,6 +126,7 @@ class StudentResult:
 
 
 def make_context(test: TestSpec, episode: Episode) -> SubmissionContext:
+    assert episode.scenario.expected_path is not None  # checked by episode_for
     return SubmissionContext(
         particles=test.particles,
         dt=float(episode.nominal_dt),
