@@ -390,10 +390,27 @@ def _describe_run(r: pd.Series) -> str:
     return ", ".join(bits)
 
 
-def _best_runs(runs: pd.DataFrame) -> pd.DataFrame:
-    """The run with the lowest path RMSE of each estimator."""
-    ok = runs[pd.to_numeric(runs["path_rmse"], errors="coerce").notna()]
-    idx = ok.groupby("estimator", sort=True)["path_rmse"].idxmin()
+#: The error a dataset's figures rank and plot by: (metrics key, steps.csv error column, name).
+PRIMARY = (
+    ("path_rmse", "path_error", "path RMSE"),
+    ("ate_rmse", "ate_error", "ATE RMSE"),
+)
+
+
+def primary_metric(runs: pd.DataFrame) -> tuple[str, str, str] | None:
+    """Path RMSE where the dataset has an expected path, else ATE RMSE (ground truth), else
+    None (a dataset with neither: no error figures)."""
+    for key, col, name in PRIMARY:
+        if key in runs and pd.to_numeric(runs[key], errors="coerce").notna().any():
+            return key, col, name
+    return None
+
+
+def _best_runs(runs: pd.DataFrame, metric: str = "path_rmse") -> pd.DataFrame:
+    """The run with the lowest ``metric`` of each estimator."""
+    ok = runs.assign(**{metric: pd.to_numeric(runs[metric], errors="coerce")})
+    ok = ok[ok[metric].notna()]
+    idx = ok.groupby("estimator", sort=True)[metric].idxmin()
     return ok.loc[idx.to_numpy()]
 
 
@@ -595,18 +612,36 @@ def _dataset_section(
     doc.heading("Comparison", 3)
     doc.table(format_table(table))
     tag = f"ds{ds_i + 1}"
+    primary = primary_metric(runs)
+    if primary is None:
+        doc.para("This dataset has neither an expected path nor ground truth: no error figures.")
+    else:
+        _error_figures(doc, runs, table, base, fig_dir, tag, title, primary)
+    _configurations(doc, runs, table)
 
-    curves, refs = fig6_curves(table)
+
+def _error_figures(
+    doc: Doc,
+    runs: pd.DataFrame,
+    table: pd.DataFrame,
+    base: Path,
+    fig_dir: Path,
+    tag: str,
+    title: str,
+    primary: tuple[str, str, str],
+) -> None:
+    metric, err_col, name = primary
+    curves, refs = fig6_curves(table, metric)
     if curves:
         fig, ax = rf.new_figure(8.0, 4.8)
-        rf.plot_particles_vs_rmse(ax, curves, refs)
-        ax.set_title(f"Particles vs path RMSE on {title} (mean and 95% CI over seeds)", fontsize=10)
+        rf.plot_particles_vs_rmse(ax, curves, refs, ylabel=f"{name} [m]")
+        ax.set_title(f"Particles vs {name} on {title} (mean and 95% CI over seeds)", fontsize=10)
         rel = f"{FIGURES_DIR}/{tag}_particles_vs_rmse.png"
         png = rf.save_png(fig, fig_dir / Path(rel).name)
-        doc.heading("Particles against path RMSE (the report's Fig. 6)", 3)
-        doc.figure(rel, png, "Number of particles against path RMSE, mean over seeds with 95% CI")
+        doc.heading(f"Particles against {name} (the report's Fig. 6)", 3)
+        doc.figure(rel, png, f"Number of particles against {name}, mean over seeds with 95% CI")
 
-    best = _best_runs(runs)
+    best = _best_runs(runs, metric)
     if len(best):
         tracks, first = [], None
         for i, (_, r) in enumerate(best.iterrows()):
@@ -614,7 +649,7 @@ def _dataset_section(
             first = first or res
             tracks.append(
                 rf.Track(
-                    label=f"{_describe_run(r)}: path RMSE {r['path_rmse']:.3f} m",
+                    label=f"{_describe_run(r)}: {name} {float(r[metric]):.3f} m",
                     xy=res.arrays["means"][:, :2],
                     color=rf.color_for(str(r["estimator"]), i),
                     lw=max(2.8 - 0.7 * i, 1.0),  # earlier, wider: overlapping tracks stay visible
@@ -626,7 +661,7 @@ def _dataset_section(
         rf.plot_tracks(
             ax,
             tracks,
-            expected_path=a["expected_path"],
+            expected_path=a.get("expected_path"),
             gps=a.get("gps"),
             truth=a.get("truth"),
             landmarks=a.get("landmarks"),
@@ -635,22 +670,26 @@ def _dataset_section(
         rel = f"{FIGURES_DIR}/{tag}_best_trajectories.png"
         png = rf.save_png(fig, fig_dir / Path(rel).name)
         doc.heading("Trajectories of the best run of each estimator", 3)
-        doc.figure(rel, png, "Best run (lowest path RMSE) of each estimator over path and GPS")
+        doc.figure(
+            rel, png, f"Best run (lowest {name}) of each estimator over the references it has"
+        )
 
-    curves_t = _running_curves(runs, table, base)
+    curves_t = _running_curves(runs, table, base, metric, err_col)
     if curves_t:
         fig, ax = rf.new_figure(8.0, 4.5)
-        rf.plot_running(ax, curves_t)
-        ax.set_title(f"Running path RMSE (eq. 6) on {title}", fontsize=10)
+        rf.plot_running(ax, curves_t, ylabel=f"running {name} [m]")
+        ax.set_title(f"Running {name} (eq. 6) on {title}", fontsize=10)
         rel = f"{FIGURES_DIR}/{tag}_running_rmse.png"
         png = rf.save_png(fig, fig_dir / Path(rel).name)
         doc.heading("Running RMSE over time", 3)
         caption = (
-            "Running path RMSE of the best variant (lowest mean path RMSE) of each estimator "
+            f"Running {name} of the best variant (lowest mean {name}) of each estimator "
             "and start: mean over seeds with 95% CI"
         )
         doc.figure(rel, png, caption)
 
+
+def _configurations(doc: Doc, runs: pd.DataFrame, table: pd.DataFrame) -> None:
     doc.heading("Configurations and rerun commands", 3)
     common = _common_config(runs)
     doc.para(
@@ -683,16 +722,34 @@ def _dataset_section(
     doc.code("\n".join(lines), "sh")
 
 
-def _running_curves(runs: pd.DataFrame, table: pd.DataFrame, base: Path) -> list[rf.Curve]:
+def running_rmse(errors: np.ndarray) -> np.ndarray:
+    """Eq. (6) over the finite errors so far (NaN until the first one)."""
+    e = np.asarray(errors, dtype=np.float64)
+    ok = np.isfinite(e)
+    count = np.cumsum(ok)
+    total = np.cumsum(np.where(ok, e * e, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.where(count > 0, np.sqrt(total / np.maximum(count, 1)), np.nan))
+
+
+def _running_curves(
+    runs: pd.DataFrame,
+    table: pd.DataFrame,
+    base: Path,
+    metric: str = "path_rmse",
+    err_col: str = "path_error",
+) -> list[rf.Curve]:
     curves = []
     for i, (est, sub) in enumerate(table.groupby("estimator", sort=True)):
         for start, sub2 in sub.groupby("start", sort=True):
-            best = sub2.sort_values("path_rmse_mean").iloc[0]
+            if sub2[f"{metric}_mean"].notna().sum() == 0:
+                continue
+            best = sub2.sort_values(f"{metric}_mean").iloc[0]
             sel = runs[runs["variant"] == best["variant"]]
             series, t = [], None
             for d in sel["run_dir"]:
-                steps = pd.read_csv(base / d / STEPS_FILE, usecols=["t", "running_rmse"])
-                series.append(steps["running_rmse"].to_numpy())
+                steps = pd.read_csv(base / d / STEPS_FILE, usecols=["t", err_col])
+                series.append(running_rmse(steps[err_col].to_numpy()))
                 t = steps["t"].to_numpy() if t is None or len(steps) < len(t) else t
             if not series or t is None:
                 continue

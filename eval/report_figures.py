@@ -162,14 +162,15 @@ def plot_tracks(
     ax: Axes,
     tracks: Sequence[Track],
     *,
-    expected_path: np.ndarray,
+    expected_path: np.ndarray | None = None,
     gps: np.ndarray | None = None,
     truth: np.ndarray | None = None,
     landmarks: np.ndarray | None = None,
 ) -> None:
     """Estimated trajectories over the expected path, GPS and (if any) ground truth; a map:
     equal aspect, metres on both axes."""
-    ax.plot(expected_path[:, 0], expected_path[:, 1], "k--", lw=1.2, label="expected path")
+    if expected_path is not None and len(expected_path):
+        ax.plot(expected_path[:, 0], expected_path[:, 1], "k--", lw=1.2, label="expected path")
     if gps is not None and np.isfinite(gps).any():
         ax.plot(gps[:, 0], gps[:, 1], ".", color="tab:orange", ms=2, alpha=0.6, label="GPS")
     if truth is not None and np.isfinite(truth).any():
@@ -177,7 +178,13 @@ def plot_tracks(
     for tr in tracks:
         ax.plot(tr.xy[:, 0], tr.xy[:, 1], "-", color=tr.color, lw=tr.lw, alpha=0.9, label=tr.label)
     if landmarks is not None and len(landmarks):
-        ax.plot(landmarks[:, 0], landmarks[:, 1], "r^", ms=8, label="landmark")
+        ax.plot(
+            landmarks[:, 0],
+            landmarks[:, 1],
+            "r^",
+            ms=8 if len(landmarks) < 5 else 5,
+            label="landmark" if len(landmarks) == 1 else "landmarks",
+        )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (east) [m]")
     ax.set_ylabel("y (north) [m]")

@@ -196,3 +196,17 @@ def test_identical_seeds_show_one_value_not_a_zero_width_interval() -> None:
     assert shown["NEES in 95% bounds"] == "0.39 (all 3 seeds equal)"
     # timings do vary: they keep their interval (mean 1.1, s 0.1, t(0.975, 2) = 4.3027)
     assert shown["filter time [s]"] == "1.100 [0.852, 1.348]"
+
+
+def test_running_rmse_skips_missing_errors_and_primary_metric() -> None:
+    from eval.report import primary_metric, running_rmse
+
+    r = running_rmse(np.array([np.nan, 3.0, np.nan, 4.0]))
+    assert np.isnan(r[0])
+    # eq. (6) over the finite errors so far: 3, 3, sqrt((9 + 16) / 2)
+    assert r[1:] == pytest.approx([3.0, 3.0, math.sqrt(12.5)])
+    no_path = pd.DataFrame({"path_rmse": [None, None], "ate_rmse": [0.2, 0.3]})
+    assert primary_metric(no_path) == ("ate_rmse", "ate_error", "ATE RMSE")
+    both = pd.DataFrame({"path_rmse": [0.1], "ate_rmse": [0.2]})
+    assert primary_metric(both) == ("path_rmse", "path_error", "path RMSE")
+    assert primary_metric(pd.DataFrame({"path_rmse": [None], "ate_rmse": [None]})) is None
