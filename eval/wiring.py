@@ -25,9 +25,7 @@ from datasets.simulate import SimConfig, simulate_episode
 from datasets.types import Episode
 from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
-from estimators.ekf import EKF
 from estimators.particle_filter import ParticleFilter
-from estimators.ukf import UKF
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.measurement import LidarFrameMeasurement, SeedPylonMeasurement
@@ -274,9 +272,12 @@ class Parts:
 
 
 def _estimator_pf(parts: Parts) -> Estimator:
-    unknown = sorted(set(parts.options))
+    unknown = sorted(set(parts.options) - {"compiled"})
     if unknown:
-        raise ConfigError(f"estimator (pf): unknown key(s) {unknown}")
+        raise ConfigError(f"estimator (pf): unknown key(s) {unknown}; valid: ['compiled']")
+    compiled = parts.options.get("compiled", "auto")
+    if not (isinstance(compiled, bool) or compiled == "auto"):
+        raise ConfigError(f"estimator.compiled must be true, false or auto, got {compiled!r}")
     try:
         resampler = resampling.get(parts.resampler)
         extractor = extraction.make(parts.extractor, **parts.extractor_options)
@@ -290,6 +291,7 @@ def _estimator_pf(parts: Parts) -> Estimator:
             resampler=resampler,
             extractor=extractor,
             resample_threshold=parts.resample_threshold,
+            compiled=compiled,
         )
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
@@ -298,10 +300,14 @@ def _estimator_pf(parts: Parts) -> Estimator:
 def _estimator_ekf(parts: Parts) -> Estimator:
     if parts.options:
         raise ConfigError(f"estimator (ekf): unknown key(s) {sorted(parts.options)}")
+    from estimators.ekf import EKF  # filterpy imports scipy.stats (~1 s): only when used
+
     return EKF(motion=parts.motion, measurement=parts.measurement)
 
 
 def _estimator_ukf(parts: Parts) -> Estimator:
+    from estimators.ukf import UKF
+
     return construct(
         UKF,
         parts.options,
