@@ -137,10 +137,11 @@ def test_ctrl_c_on_a_run_exits_130_promptly_without_metrics(tmp_path: Path) -> N
 
 def test_ctrl_c_on_a_sweep_keeps_the_finished_runs(tmp_path: Path) -> None:
     sweep = tmp_path / "sweep"
-    # Job 0 (100 particles) finishes in about a second; job 1 (200000) is interrupted.
+    # The 100-particle job finishes in about a second; the 200000-particle one is interrupted.
     proc = popen_cli(
         "-m",
         "particles=100,200000",
+        "estimator.compiled=false",  # the numpy path: job 1 lasts long enough to interrupt
         "dataset=sim",
         "dataset.n_steps=300",
         "output.plots=false",
@@ -148,21 +149,32 @@ def test_ctrl_c_on_a_sweep_keeps_the_finished_runs(tmp_path: Path) -> None:
         f"hydra.sweep.dir={sweep}",
         cwd=tmp_path,
     )
+
+    def job(token: str) -> Path:
+        # Job directories are named by their overrides (hydra.sweep.subdir), e.g.
+        # "dataset.n_steps=300,dataset=sim,...,particles=100".
+        found = [d for d in sweep.glob("*") if token in d.name.split(",")]
+        return found[0] if found else sweep / "missing"
+
     _wait_for(
-        lambda: (sweep / "0" / "metrics.json").exists() and (sweep / "1" / ".hydra").exists(),
+        lambda: (
+            (job("particles=100") / "metrics.json").exists()
+            and (job("particles=200000") / ".hydra").exists()
+        ),
         proc,
     )
     time.sleep(1.0)
-    finished = (sweep / "0" / "metrics.json").read_bytes()
+    done, cut = job("particles=100"), job("particles=200000")
+    finished = (done / "metrics.json").read_bytes()
     code, err, took = _interrupt(proc)
     assert code == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert took < PROMPT_S, took
-    assert results.is_complete(sweep / "0")
-    assert (sweep / "0" / "metrics.json").read_bytes() == finished  # untouched
-    assert results.load_run(sweep / "0").steps.shape[0] == 300
-    assert not (sweep / "1" / "metrics.json").exists()
-    assert not results.is_complete(sweep / "1")
+    assert results.is_complete(done)
+    assert (done / "metrics.json").read_bytes() == finished  # untouched
+    assert results.load_run(done).steps.shape[0] == 300
+    assert not (cut / "metrics.json").exists()
+    assert not results.is_complete(cut)
 
 
 def test_sigterm_is_not_swallowed(tmp_path: Path) -> None:
