@@ -156,6 +156,7 @@ class ParticleFilter:
     _rng: np.random.Generator = field(init=False, repr=False)
     _last_weights: FloatArray = field(init=False, repr=False)
     _use_compiled: bool = field(init=False, repr=False, default=False)
+    _compiled_reason: str | None = field(init=False, repr=False, default=None)
     _cstate: dict[str, Any] = field(init=False, repr=False, default_factory=dict)
     _last_rows: FloatArray = field(init=False, repr=False, default_factory=lambda: np.zeros((0, 2)))
 
@@ -173,9 +174,31 @@ class ParticleFilter:
             reason = "recovery=augmented (its injection runs between steps)"
         if self.compiled is True and reason is not None:
             raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
+        self._compiled_reason = reason
         self._use_compiled = reason is None and (
             self.compiled is True or (self.compiled == "auto" and _kernels_ready())
         )
+
+    def prepare(self) -> float:
+        """Compile (or load from numba's cache) the kernels this filter can use; returns seconds.
+
+        Call it before timing a run. Afterwards a ``compiled="auto"`` filter whose parts all
+        have kernels runs on the compiled path whatever the state of the cache, so one config
+        gives the same numbers on every machine (``python -m eval`` calls it and reports the
+        time as ``jit_s``, outside ``runtime_s``). A no-op (0 s) on the numpy path.
+        """
+        if not self.can_compile:
+            return 0.0
+        from estimators import _kernels
+
+        seconds = _kernels.warm()
+        self._use_compiled = True
+        return seconds
+
+    @property
+    def can_compile(self) -> bool:
+        """Whether every part has a kernel and ``compiled`` allows them (see :meth:`prepare`)."""
+        return self.compiled is not False and self._compiled_reason is None
 
     @property
     def uses_compiled(self) -> bool:

@@ -192,6 +192,26 @@ def _progress(n: int, enabled: Any) -> Any:
     return bar, (lambda k: bar.update(1))
 
 
+def _prepare(estimator: Any) -> float:
+    """Compile or load an estimator's kernels before timing (``jit_s``, not in ``runtime_s``).
+
+    With numba's cache cold this is the one-off compile (about 20-30 s on this project's
+    2-core machine); a note on stderr says so, so a first run does not look hung.
+    """
+    prepare = getattr(estimator, "prepare", None)
+    if prepare is None:
+        return 0.0
+    from estimators import _kernels
+
+    if getattr(estimator, "can_compile", False) and not _kernels.cache_ready():
+        print(
+            "compiling the particle filter's numba kernels (once; cached for later runs)...",
+            file=sys.stderr,
+            flush=True,
+        )
+    return float(prepare())
+
+
 def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     """Run one configuration and write its outputs into ``out_dir``."""
     out = Path(out_dir)
@@ -202,6 +222,7 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     prior = wiring.build_prior(cfg["start"], episode)
     rng = make_rng(cfg["seed"])
     output = cfg.get("output", {})
+    jit_s = _prepare(estimator)
     bar, callback = _progress(episode.n_steps, output.get("progress", "auto"))
 
     def on_step(k: int) -> None:
@@ -225,6 +246,9 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
         if bar is not None:
             bar.close()
     m, steps = summarize(cfg, episode, fr, estimator.state_space.pose_indices)
+    m["jit_s"] = jit_s
+    uses_compiled = getattr(estimator, "uses_compiled", None)
+    m["pf_path"] = None if uses_compiled is None else ("compiled" if uses_compiled else "numpy")
     m["config"] = cfg
     result = RunResult(
         metrics=m,

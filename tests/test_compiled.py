@@ -365,3 +365,37 @@ def test_belief_round_trip(compiled: bool) -> None:
     np.testing.assert_allclose(pf.snapshot().weights, np.exp(lw - log_sum_exp(lw)), atol=1e-12)
     with pytest.raises(EstimationError, match="set_belief"):
         pf.set_belief(parts[:5], lw[:5])
+
+
+def test_prepare_pins_the_compiled_path_whatever_the_cache() -> None:
+    """After prepare(), compiled='auto' runs the kernels whenever every part has one, so one
+    config gives one set of numbers on every machine; parts without kernels stay on numpy."""
+    from estimators import extraction
+    from estimators.particle_filter import ParticleFilter
+    from models import SeedMotion, SeedPylonMeasurement
+
+    pf = ParticleFilter(
+        motion=SeedMotion(mean_speed=0.4),
+        measurement=SeedPylonMeasurement(),
+        num_particles=64,
+        compiled="auto",
+    )
+    assert pf.can_compile
+    assert pf.prepare() >= 0.0
+    assert pf.uses_compiled
+    numpy_only = ParticleFilter(
+        motion=SeedMotion(mean_speed=0.4),
+        measurement=SeedPylonMeasurement(),
+        num_particles=64,
+        extractor=extraction.make("subtractive"),
+        compiled="auto",
+    )
+    assert not numpy_only.can_compile
+    assert numpy_only.prepare() == 0.0 and not numpy_only.uses_compiled
+    off = ParticleFilter(
+        motion=SeedMotion(mean_speed=0.4),
+        measurement=SeedPylonMeasurement(),
+        num_particles=64,
+        compiled=False,
+    )
+    assert off.prepare() == 0.0 and not off.uses_compiled
