@@ -59,7 +59,9 @@ def test_cli_writes_outputs_with_bounded_rmse(tmp_path: Path, small_csv: Path) -
     assert (
         m["pf_path"] == "compiled"
         and m["estimator"] == "pf"
-        and m["particles"] == 300 and m["seed"] == 1 and m["n_steps"] == 400
+        and m["particles"] == 300
+        and m["seed"] == 1
+        and m["n_steps"] == 400
     )
     assert 0.0 < m["path_rmse"] < 0.35
     assert 0.0 < m["ate_rmse"] < 0.4
