@@ -32,8 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimators.base import FloatArray, Prior, Snapshot, StepOutput
-from estimators.covariance import repair_covariance
+from estimators.base import FloatArray, Prior, StepOutput
 from estimators.gaussian import (
     FilterDivergence,
     check_covariance,
@@ -43,11 +42,12 @@ from estimators.gaussian import (
     within_gate,
     wrap_state,
 )
-from models.base import MeasurementModel, MotionModel, StateSpace
+from estimators.kalman_adapter import FilterpyAdapter
+from models.base import MeasurementModel, MotionModel
 
 
 @dataclass(kw_only=True)
-class EKF:
+class EKF(FilterpyAdapter):
     """Extended Kalman filter composing a motion model and a measurement model.
 
     Parameters
@@ -65,26 +65,6 @@ class EKF:
 
     def __post_init__(self) -> None:
         self._kf = ExtendedKalmanFilter(dim_x=self.state_space.dim, dim_z=self.measurement.dim)
-
-    def _checked(self, p: FloatArray, what: str) -> FloatArray:
-        """``p`` symmetrised and repaired if it lost positive definiteness (noted for the step)."""
-        fix = repair_covariance(p, what=what)
-        self._repaired = self._repaired or fix.repaired
-        return fix.cov
-
-    @property
-    def state_space(self) -> StateSpace:
-        return self.motion.state_space
-
-    @property
-    def x(self) -> FloatArray:
-        """The current state estimate ``(d,)``."""
-        return np.asarray(self._kf.x, dtype=np.float64).reshape(-1)
-
-    @property
-    def P(self) -> FloatArray:
-        """The current covariance ``(d, d)``."""
-        return np.asarray(self._kf.P, dtype=np.float64)
 
     def reset(self, prior: Prior, rng: np.random.Generator) -> None:
         x, p = lift_prior(prior, self.state_space)
@@ -150,6 +130,3 @@ class EKF:
             nis=nis if used else float("nan"),
             nis_dof=used * self.measurement.dim,
         )
-
-    def snapshot(self) -> Snapshot:
-        return Snapshot(mean=self.x.copy(), cov=self.P.copy())

@@ -35,8 +35,7 @@ from typing import Any
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
-from estimators.base import FloatArray, Prior, Snapshot, StepOutput
-from estimators.covariance import repair_covariance
+from estimators.base import FloatArray, Prior, StepOutput
 from estimators.gaussian import (
     FilterDivergence,
     check_covariance,
@@ -47,7 +46,8 @@ from estimators.gaussian import (
     within_gate,
     wrap_state,
 )
-from models.base import MeasurementModel, MotionModel, StateSpace
+from estimators.kalman_adapter import FilterpyAdapter
+from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 
 
@@ -65,7 +65,7 @@ def _unused(*_: Any, **__: Any) -> Any:  # pragma: no cover - every call passes 
 
 
 @dataclass(kw_only=True)
-class UKF:
+class UKF(FilterpyAdapter):
     """Unscented Kalman filter composing a motion model and a measurement model.
 
     Parameters
@@ -116,30 +116,10 @@ class UKF:
             state_add=lambda x, dx: wrap_state(ss, np.asarray(x) + np.asarray(dx)),
         )
 
-    @property
-    def state_space(self) -> StateSpace:
-        return self.motion.state_space
-
-    @property
-    def x(self) -> FloatArray:
-        """The current state estimate ``(d,)``."""
-        return np.asarray(self._kf.x, dtype=np.float64).reshape(-1)
-
-    @property
-    def P(self) -> FloatArray:
-        """The current covariance ``(d, d)``."""
-        return np.asarray(self._kf.P, dtype=np.float64)
-
     def reset(self, prior: Prior, rng: np.random.Generator) -> None:
         x, p = lift_prior(prior, self.state_space)
         self._kf.x = x
         self._kf.P = self._checked(p, "ukf prior")
-
-    def _checked(self, p: FloatArray, what: str) -> FloatArray:
-        """``p`` symmetrised and repaired if it lost positive definiteness (noted for the step)."""
-        fix = repair_covariance(p, what=what)
-        self._repaired = self._repaired or fix.repaired
-        return fix.cov
 
     def _guard(self, what: str, fn: Callable[[], None]) -> None:
         try:
@@ -210,6 +190,3 @@ class UKF:
             nis=nis if used else float("nan"),
             nis_dof=used * self.measurement.dim,
         )
-
-    def snapshot(self) -> Snapshot:
-        return Snapshot(mean=self.x.copy(), cov=self.P.copy())
