@@ -28,18 +28,16 @@ positive definiteness (the step's ``recovered`` flag, counted in ``recoveries``)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimators.base import FloatArray, Prior, StepOutput
+from estimators.base import FloatArray, Prior
 from estimators.gaussian import (
     FilterDivergence,
-    check_covariance,
     gaussian_log_pdf,
     lift_prior,
-    nis_of,
-    within_gate,
     wrap_state,
 )
 from estimators.kalman_adapter import FilterpyAdapter
@@ -58,6 +56,7 @@ class EKF(FilterpyAdapter):
         ``residual`` of the measurement model. Any models implementing :mod:`models.base` work.
     """
 
+    label: ClassVar[str] = "ekf"
     motion: MotionModel
     measurement: MeasurementModel
     _kf: ExtendedKalmanFilter = field(init=False, repr=False)
@@ -81,8 +80,11 @@ class EKF(FilterpyAdapter):
         kf.P = self._checked(f @ self.P @ f.T + q, "ekf predict")
         kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
 
-    def update_row(self, row: FloatArray) -> float:
-        """One sequential update with one measurement row; returns ``log N(y; 0, S)``."""
+    def update_row(self, row: FloatArray, redraw: bool = False) -> float:
+        """One sequential update with one measurement row; returns ``log N(y; 0, S)``.
+
+        ``redraw`` is unused: the EKF relinearises at the current estimate for every row.
+        """
         kf, meas = self._kf, self.measurement
         x = self.x
         z = np.asarray(meas.observed(row, x[None, :])[0], dtype=np.float64)
@@ -102,31 +104,3 @@ class EKF(FilterpyAdapter):
         kf.x = wrap_state(self.state_space, np.asarray(kf.x).reshape(-1))
         kf.P = self._checked(np.asarray(kf.P), "ekf update")
         return gaussian_log_pdf(np.asarray(kf.y), np.asarray(kf.S))
-
-    def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
-        self._repaired = False
-        self.predict(dt, control)
-        rows = np.asarray(measurement, dtype=np.float64)
-        log_lik = float("nan")
-        used = 0
-        nis = 0.0
-        if len(rows):
-            log_lik = 0.0
-            for row in np.atleast_2d(rows):
-                if not within_gate(self.measurement, row, self.x, self.P):
-                    continue  # an outlier by the measurement model's gate (gate_nis)
-                log_lik += self.update_row(row)
-                nis += nis_of(np.asarray(self._kf.y), np.asarray(self._kf.S))
-                used += 1
-            if used == 0:
-                log_lik = float("nan")
-        check_covariance(self.P, "ekf")
-        return StepOutput(
-            mean=self.x.copy(),
-            cov=self.P.copy(),
-            updated=used > 0,
-            log_likelihood=log_lik,
-            recovered=self._repaired,
-            nis=nis if used else float("nan"),
-            nis_dof=used * self.measurement.dim,
-        )

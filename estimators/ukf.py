@@ -30,20 +30,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
-from estimators.base import FloatArray, Prior, StepOutput
+from estimators.base import FloatArray, Prior
 from estimators.gaussian import (
     FilterDivergence,
-    check_covariance,
     gaussian_log_pdf,
     lift_prior,
     measurement_mean,
-    nis_of,
-    within_gate,
     wrap_state,
 )
 from estimators.kalman_adapter import FilterpyAdapter
@@ -79,6 +76,7 @@ class UKF(FilterpyAdapter):
         is optimal for Gaussians, ``kappa`` a secondary scaling (``n + kappa > 0``).
     """
 
+    label: ClassVar[str] = "ukf"
     motion: MotionModel
     measurement: MeasurementModel
     alpha: float = 1.0
@@ -147,7 +145,7 @@ class UKF(FilterpyAdapter):
         kf.x = wrap_state(self.state_space, kf.x)
         kf.P = self._checked(kf.P, "ukf predict")
 
-    def update_row(self, row: FloatArray, *, redraw: bool) -> float:
+    def update_row(self, row: FloatArray, redraw: bool = False) -> float:
         """One sequential update with one row; returns ``log N(y; 0, S)``."""
         kf, meas = self._kf, self.measurement
         if redraw:
@@ -162,31 +160,3 @@ class UKF(FilterpyAdapter):
         self._guard("update", lambda: kf.update(z, R=meas.noise_cov(row), hx=hx))
         kf.P = self._checked(kf.P, "ukf update")
         return gaussian_log_pdf(np.asarray(kf.y), np.asarray(kf.S))
-
-    def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
-        self._repaired = False
-        self.predict(dt, control)
-        rows = np.asarray(measurement, dtype=np.float64)
-        log_lik = float("nan")
-        used = 0
-        nis = 0.0
-        if len(rows):
-            log_lik = 0.0
-            for row in np.atleast_2d(rows):
-                if not within_gate(self.measurement, row, self.x, self.P):
-                    continue  # an outlier by the measurement model's gate (gate_nis)
-                log_lik += self.update_row(row, redraw=used > 0)
-                nis += nis_of(np.asarray(self._kf.y), np.asarray(self._kf.S))
-                used += 1
-            if used == 0:
-                log_lik = float("nan")
-        check_covariance(self.P, "ukf")
-        return StepOutput(
-            mean=self.x.copy(),
-            cov=self.P.copy(),
-            updated=used > 0,
-            log_likelihood=log_lik,
-            recovered=self._repaired,
-            nis=nis if used else float("nan"),
-            nis_dof=used * self.measurement.dim,
-        )
