@@ -24,6 +24,14 @@ from models.errors import ModelError
 from models.frames import global_to_lidar, lidar_to_global
 
 
+def _check_pylon(landmark: tuple[float, float], sigma: float) -> None:
+    """The parameter checks shared by the two pylon models."""
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise ModelError(f"measurement.sigma must be > 0 m, got {sigma}")
+    if len(landmark) != 2:
+        raise ModelError(f"measurement.landmark must be [x, y], got {landmark}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class SeedPylonMeasurement(GaussianMeasurementModel):
     """Eq. (3)-(4): global-frame offset to one known landmark.
@@ -45,10 +53,7 @@ class SeedPylonMeasurement(GaussianMeasurementModel):
     angle_indices: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.sigma) or self.sigma <= 0:
-            raise ModelError(f"measurement.sigma must be > 0 m, got {self.sigma}")
-        if len(self.landmark) != 2:
-            raise ModelError(f"measurement.landmark must be [x, y], got {self.landmark}")
+        _check_pylon(self.landmark, self.sigma)
 
     def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
         yaw = states[:, self.state_space.pose_indices[2]]
@@ -114,10 +119,7 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
     angle_indices: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.sigma) or self.sigma <= 0:
-            raise ModelError(f"measurement.sigma must be > 0 m, got {self.sigma}")
-        if len(self.landmark) != 2:
-            raise ModelError(f"measurement.landmark must be [x, y], got {self.landmark}")
+        _check_pylon(self.landmark, self.sigma)
 
     def observed(self, row: FloatArray, states: FloatArray) -> FloatArray:
         return np.broadcast_to(np.asarray(row, dtype=np.float64)[:2], (len(states), 2))
