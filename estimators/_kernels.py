@@ -25,7 +25,8 @@ Semantics mirror the numpy path: :meth:`models.motion.SeedMotion.sample`,
 :meth:`models.measurement.SeedPylonMeasurement.log_likelihood`,
 :func:`estimators.weights.normalize`, :func:`estimators.weights.ess`, the four schemes of
 :mod:`estimators.resampling` (``side="right"`` inverse CDF, last cumulative value pinned to 1),
-:func:`estimators.extraction.max_weight` (first index on ties) and ``mean`` (circular yaw), and
+:func:`estimators.extraction.max_weight` (first index on ties), ``mean`` (circular yaw) and
+``subtractive`` (:mod:`estimators._subtractive`, the fast method), and
 :meth:`models.base.StateSpace.weighted_cov` (yaw residual wrapped about the circular mean).
 """
 
@@ -46,6 +47,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from estimators import _subtractive
+
 #: Particles per chunk (one random stream each). Fixed: results never depend on threads.
 CHUNK = 2048
 #: ``N`` from which the parallel kernels are used (below it, the serial ones).
@@ -64,9 +67,9 @@ RESAMPLER_CODES = {
     "systematic": SYSTEMATIC,
     "residual": RESIDUAL,
 }
-# Extractor codes.
-MAX_WEIGHT, MEAN = 0, 1
-EXTRACTOR_CODES = {"max_weight": MAX_WEIGHT, "mean": MEAN}
+# Extractor codes (SUBTRACTIVE: estimators._subtractive.pick, the fast method).
+MAX_WEIGHT, MEAN, SUBTRACTIVE = 0, 1, 2
+EXTRACTOR_CODES = {"max_weight": MAX_WEIGHT, "mean": MEAN, "subtractive": SUBTRACTIVE}
 
 # No nnan/ninf: the degenerate-weights branch relies on -inf and NaN.
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -618,6 +621,8 @@ def _episode(
     out_ll,
     out_flags,
     stop_on_degenerate,
+    radius,
+    candidates,
 ):
     """Steps ``k0 .. k1-1`` of the seed PF on the particles ``P`` ``(5, N)``.
 
@@ -627,6 +632,8 @@ def _episode(
     degenerate step (every candidate log-weight -inf/NaN) the update is dropped: the weights
     stay as they were and the step is flagged ``recovered``; with ``stop_on_degenerate`` the
     kernel returns after that step so the caller can run a recovery hook before resuming.
+    ``radius`` and ``candidates`` are the options of the ``SUBTRACTIVE`` extractor (the pick
+    of :func:`estimators._subtractive.pick` on the step's weights ``exp(cand - lse)``).
     """
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
@@ -636,6 +643,7 @@ def _episode(
     argmax = np.empty(n_chunks, dtype=np.int64)
     offs = np.empty(n_chunks)
     fac = np.empty(n_chunks)
+    wsub = np.empty(n if extractor == SUBTRACTIVE else 0)
     k = k0
     while k < k1:
         rows = row_data[row_start[k] : row_start[k + 1]]
@@ -733,6 +741,14 @@ def _episode(
             out_mean[k, 0] = P[0, bi]
             out_mean[k, 1] = P[1, bi]
             out_mean[k, 2] = P[2, bi]
+        elif extractor == SUBTRACTIVE:
+            for i in range(n):
+                v = cand[i]
+                wsub[i] = math.exp(v - lse) if v > -np.inf else 0.0
+            j = _subtractive.pick(P[0], P[1], wsub, radius, candidates)
+            out_mean[k, 0] = P[0, j]
+            out_mean[k, 1] = P[1, j]
+            out_mean[k, 2] = P[2, j]
         else:
             out_mean[k, 0] = refx + mxr
             out_mean[k, 1] = refy + myr
@@ -827,7 +843,7 @@ def warm() -> float:
                 new_streams(np.random.default_rng(0), 2), np.zeros(1), np.full(1, 0.1),
                 np.array([[0.0, 1.0]]), np.array([0, 1], dtype=np.int64), 0, 1, 0.8, 0.02,
                 5.0, -5.0, 0.1, resampler, MEAN, 0.0, parallel, *out,
-                np.zeros(1, dtype=np.int64), True,
+                np.zeros(1, dtype=np.int64), True, 0.3, 64,
             )  # fmt: skip
     return time.perf_counter() - t0
 

@@ -27,8 +27,10 @@ Two implementations, one behaviour
   any user-written model or part works;
 * the **compiled path** (:mod:`estimators._kernels`, numba) fuses the whole step for the built-in
   parts: :class:`~models.motion.SeedMotion` with :class:`~models.measurement.SeedPylonMeasurement`
-  (exact types), the four resamplers of :mod:`estimators.resampling`, and the ``max_weight`` and
-  ``mean`` extractors. It draws its random numbers from per-chunk streams seeded from the run's
+  (exact types), the four resamplers of :mod:`estimators.resampling`, and the ``max_weight``,
+  ``mean`` and (fast) ``subtractive`` extractors, the latter with any ``radius`` and
+  ``candidates`` bound by :func:`estimators.extraction.make` (``subtractive_exact`` runs on the
+  numpy path). It draws its random numbers from per-chunk streams seeded from the run's
   generator, so the same seed gives the same run whatever the number of threads; the numbers
   differ from the numpy path's, so the two agree statistically (and exactly when fed the same
   draws; see ``tests/test_compiled.py``).
@@ -45,6 +47,7 @@ reproduce a run exactly across machines whose caches differ.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -64,7 +67,7 @@ from models.measurement import SeedPylonMeasurement
 from models.motion import CONTROL_YAW, SeedMotion
 
 #: Resamplers and extractors that have compiled kernels (by identity: a wrapped or user
-#: function takes the numpy path).
+#: function takes the numpy path; see :func:`compiled_extractor` for bound options).
 COMPILED_RESAMPLERS: dict[Resampler, str] = {
     resampling.multinomial: "multinomial",
     resampling.stratified: "stratified",
@@ -74,6 +77,7 @@ COMPILED_RESAMPLERS: dict[Resampler, str] = {
 COMPILED_EXTRACTORS: dict[Extractor, str] = {
     extraction.max_weight: "max_weight",
     extraction.mean: "mean",
+    extraction.subtractive: "subtractive",
 }
 _FLAG_RESAMPLED, _FLAG_UPDATED, _FLAG_RECOVERED = 1, 2, 4
 
@@ -99,6 +103,28 @@ def _kernels_ready() -> bool:
     return _kernels.cache_ready()
 
 
+def compiled_extractor(extractor: Any) -> tuple[str, dict[str, Any]] | None:
+    """``(name, options)`` if ``extractor`` has a kernel, else ``None``.
+
+    A kernel extractor is one of :data:`COMPILED_EXTRACTORS` itself or a ``functools.partial``
+    of one with keyword options only (what :func:`estimators.extraction.make` returns, e.g.
+    ``make("subtractive", radius=0.5)``); the options are validated as ``make`` does.
+    """
+    func, opts = extractor, {}
+    if isinstance(extractor, functools.partial):
+        if extractor.args:
+            return None
+        func, opts = extractor.func, dict(extractor.keywords)
+    try:
+        name = COMPILED_EXTRACTORS.get(func)
+    except TypeError:  # an unhashable callable
+        return None
+    if name is None or set(opts) - set(extraction.options(name)):
+        return None
+    extraction.make(name, **opts)  # the clear error of an invalid option value
+    return name, opts
+
+
 def compiled_support(
     motion: MotionModel, measurement: MeasurementModel, resampler: Any, extractor: Any
 ) -> str | None:
@@ -114,7 +140,7 @@ def compiled_support(
         return "state space other than [x, y, yaw]"
     if resampler not in COMPILED_RESAMPLERS:
         return f"resampler {getattr(resampler, '__name__', resampler)!r}"
-    if extractor not in COMPILED_EXTRACTORS:
+    if compiled_extractor(extractor) is None:
         return f"extractor {getattr(extractor, '__name__', extractor)!r}"
     return None
 
@@ -377,6 +403,9 @@ class ParticleFilter:
         meas = self.measurement
         assert isinstance(mot, SeedMotion) and isinstance(meas, SeedPylonMeasurement)
         n = self.num_particles
+        ext = compiled_extractor(self.extractor)
+        assert ext is not None
+        ext_name, ext_opts = ext
         k, cs["P"], cs["Q"], cs["lw"], cs["cand"], cs["uniform"], cs["lw_off"] = K.episode(
             cs["P"],
             cs["Q"],
@@ -397,7 +426,7 @@ class ParticleFilter:
             float(meas.landmark[1]),
             float(meas.sigma),
             K.RESAMPLER_CODES[COMPILED_RESAMPLERS[self.resampler]],
-            K.EXTRACTOR_CODES[COMPILED_EXTRACTORS[self.extractor]],
+            K.EXTRACTOR_CODES[ext_name],
             0.0 if self.resample_threshold is None else float(self.resample_threshold),
             n >= K.PARALLEL_MIN,
             out["means"],
@@ -406,6 +435,8 @@ class ParticleFilter:
             out["ll"],
             out["flags"],
             True,
+            float(ext_opts.get("radius", extraction.DEFAULT_RADIUS)),
+            int(ext_opts.get("candidates", extraction.DEFAULT_CANDIDATES)),
         )
         return int(k)
 

@@ -61,10 +61,10 @@ class StreamRng:
         return out
 
 
-def make_pf(n: int, compiled: bool | str, **kw: Any) -> ParticleFilter:
+def make_pf(n: int, compiled: bool | str, sigma: float = 0.1, **kw: Any) -> ParticleFilter:
     return ParticleFilter(
         motion=SeedMotion(mean_speed=0.4),
-        measurement=SeedPylonMeasurement(sigma=0.1),
+        measurement=SeedPylonMeasurement(sigma=sigma),
         num_particles=n,
         compiled=compiled,
         **kw,
@@ -84,14 +84,21 @@ def steps_of(ep: Episode, k: int) -> list[tuple[float, np.ndarray, np.ndarray]]:
 
 
 def compare_steps(
-    ep: Episode, n: int, scheme: str, extractor: str, threshold: float | None, k: int = 6
+    ep: Episode,
+    n: int,
+    scheme: str,
+    extractor: str,
+    threshold: float | None,
+    k: int = 6,
+    extractor_fn: Any = None,
+    sigma: float = 0.1,
 ) -> None:
     kw = {
         "resampler": resampling.get(scheme),
-        "extractor": ex.get(extractor),
+        "extractor": ex.get(extractor) if extractor_fn is None else extractor_fn,
         "resample_threshold": threshold,
     }
-    pc, pn = make_pf(n, True, **kw), make_pf(n, False, **kw)
+    pc, pn = make_pf(n, True, sigma, **kw), make_pf(n, False, sigma, **kw)
     pc.reset(BOX_PRIOR, np.random.default_rng(4))
     pn.reset(BOX_PRIOR, np.random.default_rng(4))
     np.testing.assert_array_equal(pc.particles, pn.particles)
@@ -340,7 +347,7 @@ def test_config_switch(short_episode: Episode, monkeypatch: pytest.MonkeyPatch) 
         pf = wiring.build_estimator(cfg, short_episode)
         assert isinstance(pf, ParticleFilter) and pf.uses_compiled is expect
     # An extractor without a kernel: auto falls back to numpy, true says why it cannot.
-    sub = seed_cfg(50, extractor={"name": "subtractive"})
+    sub = seed_cfg(50, extractor={"name": "subtractive_exact"})
     pf = wiring.build_estimator(sub, short_episode)
     assert isinstance(pf, ParticleFilter) and not pf.uses_compiled
     with pytest.raises(wiring.ConfigError, match="no compiled kernel for the extractor"):
@@ -387,7 +394,7 @@ def test_prepare_pins_the_compiled_path_whatever_the_cache() -> None:
         motion=SeedMotion(mean_speed=0.4),
         measurement=SeedPylonMeasurement(),
         num_particles=64,
-        extractor=extraction.make("subtractive"),
+        extractor=extraction.make("subtractive_exact"),
         compiled="auto",
     )
     assert not numpy_only.can_compile
