@@ -46,6 +46,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from estimators._vmath import vexp, vsincos
+
 #: Particles per chunk (one random stream each). Fixed: results never depend on threads.
 CHUNK = 2048
 #: ``N`` from which the parallel kernels are used (below it, the serial ones).
@@ -53,6 +55,7 @@ PARALLEL_MIN = 16_384
 
 LOG_TINY = float(np.log(np.finfo(float).tiny))
 TWO_PI = 2.0 * math.pi
+INV_TWO_PI = 1.0 / TWO_PI
 PI = math.pi
 TWO_M53 = 2.0**-53
 
@@ -386,31 +389,45 @@ NSUM = 15
 
 @nb.njit(inline="always", fastmath=_FM, error_model="numpy")
 def _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yref, sums, argmax, c):
+    # Chunk-local views indexed from 0: LLVM then knows the indices are non-negative (no
+    # wrap-around selects) and vectorises the loops.
+    m = hi - lo
+    cd = cand[lo:hi]
+    lcc = lc[lo:hi]
+    px = P[0, lo:hi]
+    py = P[1, lo:hi]
+    pt = P[2, lo:hi]
+    pc = P[3, lo:hi]
+    ps = P[4, lo:hi]
+    # Chunk maximum and its first index (the max-weight particle: exp is monotonic).
     cm = -np.inf
-    for i in range(lo, hi):
-        if cand[i] > cm:
-            cm = cand[i]
-    s = s2 = sx = sy = ss = sc = sxx = sxy = syy = st = sxt = syt = stt = 0.0
-    best = -1.0
-    bi = lo
+    bi = 0
+    for j in range(m):
+        if cd[j] > cm:
+            cm = cd[j]
+            bi = j
     finite = cm > -np.inf and cm < np.inf
-    for i in range(lo, hi):
-        v = cand[i]
-        e = math.exp(v - cm) if (finite and v > -np.inf) else 0.0
+    # Weights relative to the chunk maximum and the chunk sums: no calls and no loop-carried
+    # state but the sums, so LLVM vectorises it (vexp is plain arithmetic).
+    s = s2 = sx = sy = ss = sc = sxx = sxy = syy = st = sxt = syt = stt = 0.0
+    for j in range(m):
+        v = cd[j]
+        e = vexp(v - cm)
+        e = e if (finite and v > -np.inf) else 0.0
+        lcc[j] = e
         s += e
-        lc[i] = s
         s2 += e * e
-        rx = P[0, i] - refx
-        ry = P[1, i] - refy
-        a = P[2, i] - yref
-        t = a - TWO_PI * math.floor((a + PI) / TWO_PI)
+        rx = px[j] - refx
+        ry = py[j] - refy
+        a = pt[j] - yref
+        t = a - TWO_PI * np.floor((a + PI) * INV_TWO_PI)
         ex = e * rx
         ey = e * ry
         et = e * t
         sx += ex
         sy += ey
-        ss += e * P[4, i]
-        sc += e * P[3, i]
+        ss += e * ps[j]
+        sc += e * pc[j]
         sxx += ex * rx
         sxy += ex * ry
         syy += ey * ry
@@ -418,9 +435,11 @@ def _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yref, sums, argmax, c):
         sxt += ex * t
         syt += ey * t
         stt += et * t
-        if e > best:
-            best = e
-            bi = i
+    # The chunk's running (local) cumulative weight, in place.
+    acc = 0.0
+    for j in range(m):
+        acc += lcc[j]
+        lcc[j] = acc
     sums[c, 0] = cm
     sums[c, 1] = s
     sums[c, 2] = s2
@@ -435,8 +454,8 @@ def _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yref, sums, argmax, c):
     sums[c, 11] = sxt
     sums[c, 12] = syt
     sums[c, 13] = stt
-    sums[c, 14] = best
-    argmax[c] = bi
+    sums[c, 14] = 1.0 if finite else 0.0  # the chunk's largest relative weight
+    argmax[c] = lo + bi
 
 
 def _predict_weigh(
@@ -474,36 +493,43 @@ def _predict_weigh(
         uni = np.empty(m)
         nrm = np.empty(m)
         draw_chunk(streams[c], m, uni, nrm)
+        px = P[0, lo:hi]
+        py = P[1, lo:hi]
+        pt = P[2, lo:hi]
+        pc = P[3, lo:hi]
+        ps = P[4, lo:hi]
+        cd = cand[lo:hi]
+        lwc = lw[lo:hi]
+        ll = lc[lo:hi]
+        # Motion (eq. 1-2) and the prior log-weights: vectorised (vsincos is plain arithmetic).
         for j in range(m):
-            i = lo + j
             speed = vmax * uni[j]
-            P[0, i] = P[0, i] + speed * P[3, i] * dt
-            P[1, i] = P[1, i] + speed * P[4, i] * dt
+            px[j] = px[j] + speed * pc[j] * dt
+            py[j] = py[j] + speed * ps[j] * dt
             a = yaw_c + sigma_yaw * nrm[j]
-            yaw = a - TWO_PI * math.floor((a + PI) / TWO_PI)
-            P[2, i] = yaw
-            cy = math.cos(yaw)
-            sy = math.sin(yaw)
-            P[3, i] = cy
-            P[4, i] = sy
+            yaw = a - TWO_PI * np.floor((a + PI) * INV_TWO_PI)
+            pt[j] = yaw
+            sy, cy = vsincos(yaw)
+            pc[j] = cy
+            ps[j] = sy
             if uniform_lw:
-                v = lw0
+                cd[j] = lw0
             else:
-                v = lw[i] - lw_off
-                if v < LOG_TINY:
-                    v = LOG_TINY
-            if k_rows > 0:
-                px = lm_x - P[0, i]
-                py = lm_y - P[1, i]
-                ll = 0.0
-                for r in range(k_rows):
-                    lx = rows[r, 0]
-                    ly = rows[r, 1]
-                    rx = (lx * sy + ly * cy) - px
-                    ry = (-lx * cy + ly * sy) - py
-                    ll += norm - 0.5 * (rx * rx + ry * ry) * inv_var
-                v = v + ll
-            cand[i] = v
+                v = lwc[j] - lw_off
+                cd[j] = v if v > LOG_TINY else LOG_TINY
+        if k_rows > 0:
+            # log p(rows | x) (eq. 3-4), summed over the rows first (as the numpy path).
+            for j in range(m):
+                ll[j] = 0.0
+            for r in range(k_rows):
+                lx = rows[r, 0]
+                ly = rows[r, 1]
+                for j in range(m):
+                    rx = (lx * ps[j] + ly * pc[j]) - (lm_x - px[j])
+                    ry = (-lx * pc[j] + ly * ps[j]) - (lm_y - py[j])
+                    ll[j] += norm - 0.5 * (rx * rx + ry * ry) * inv_var
+            for j in range(m):
+                cd[j] = cd[j] + ll[j]
         _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yaw_c, sums, argmax, c)
 
 

@@ -1,0 +1,144 @@
+"""Branch-free ``exp`` and ``sincos`` that LLVM can vectorise inside numba loops.
+
+Recommended import: ``from estimators import _vmath`` (private; used by the compiled kernels).
+
+numba turns ``math.exp`` and ``math.sin`` into calls to the C library, one element at a time:
+a loop that calls them is never vectorised unless numba finds Intel's SVML, which PyPI's
+llvmlite cannot use (``numba -s``: "llvmlite Using SVML Patched LLVM: False"). These versions
+are plain arithmetic (Cody-Waite range reduction, then the fdlibm/musl minimax polynomials),
+with selects instead of branches and a bit cast for ``2**k``, so a loop built from them runs
+4 or 8 elements per instruction on AVX2/AVX-512.
+
+Accuracy (tested against numpy in ``tests/test_vmath.py``): ``vexp`` within 2 ulp of
+``numpy.exp`` on ``[-708, 709]``, exactly 0 below -708.39 (``numpy.exp`` returns subnormals
+there, below 1e-307) and for ``-inf``; ``vsincos`` within 2 ulp on ``|x| <= 1e5`` (the
+kernels only pass wrapped angles, ``|x| <= pi``).
+
+numba's on-disk cache of a kernel does not notice edits to the functions it calls from another
+file: after changing this module, delete ``estimators/__pycache__/*.nb[ic]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.core.extending import intrinsic
+
+
+def _bitcast_i64_f64(typingctx, i):
+    """Reinterpret the bits of an int64 as a float64 (an LLVM ``bitcast``)."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return sig, codegen
+
+
+_i64_as_f64: Any = intrinsic(_bitcast_i64_f64)
+
+#: Fused multiply-add only: no reassociation, which would undo the Cody-Waite splits and the
+#: compensated cosine. LLVM keeps these flags per instruction when it inlines the functions
+#: into a fastmath caller, so they stay exact there too (numba-level ``inline="always"`` would
+#: instead re-type them under the caller's flags).
+_FLAGS = {"contract"}
+
+_LOG2E = 1.4426950408889634
+# fdlibm's ln2 split: k * _LN2_HI is exact for |k| < 2**11.
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_MAX = 709.782712893384
+_EXP_MIN = -708.3964185322641  # log of the smallest normal double
+# 1/j! for the Taylor polynomial of exp on |r| <= ln2/2 (error below 2e-17).
+_E2 = 1.0 / 2.0
+_E3 = 1.0 / 6.0
+_E4 = 1.0 / 24.0
+_E5 = 1.0 / 120.0
+_E6 = 1.0 / 720.0
+_E7 = 1.0 / 5040.0
+_E8 = 1.0 / 40320.0
+_E9 = 1.0 / 362880.0
+_E10 = 1.0 / 3628800.0
+_E11 = 1.0 / 39916800.0
+_E12 = 1.0 / 479001600.0
+_E13 = 1.0 / 6227020800.0
+_I1023 = np.int64(1023)
+_I52 = np.int64(52)
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, error_model="numpy")
+def vexp(x):
+    """``exp(x)`` for float64 ``x``: 0 below ``log(tiny)`` and for ``-inf``, ``inf`` above
+    ``log(max)``, NaN for NaN."""
+    xc = min(max(x, _EXP_MIN), _EXP_MAX)
+    k = np.floor(xc * _LOG2E + 0.5)
+    r = (xc - k * _LN2_HI) - k * _LN2_LO
+    p = _E12 + r * _E13
+    p = _E11 + r * p
+    p = _E10 + r * p
+    p = _E9 + r * p
+    p = _E8 + r * p
+    p = _E7 + r * p
+    p = _E6 + r * p
+    p = _E5 + r * p
+    p = _E4 + r * p
+    p = _E3 + r * p
+    p = _E2 + r * p
+    p = 1.0 + r * p
+    p = 1.0 + r * p
+    # 2**k for k in [-1022, 1024]: split in two factors so k = 1024 (x near the top) works.
+    ki = np.int64(k)
+    k1 = ki >> np.int64(1)
+    s1 = _i64_as_f64((k1 + _I1023) << _I52)
+    s2 = _i64_as_f64((ki - k1 + _I1023) << _I52)
+    y = p * s1 * s2
+    y = 0.0 if x < _EXP_MIN else y
+    y = np.inf if x > _EXP_MAX else y
+    return x if x != x else y
+
+
+# Cody-Waite split of pi/2 (fdlibm's pio2_1, pio2_2, pio2_3: 33 + 33 + 53 bits).
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+# fdlibm __kernel_sin / __kernel_cos minimax coefficients on |r| <= pi/4.
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+_I1 = np.int64(1)
+_I2 = np.int64(2)
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, error_model="numpy")
+def vsincos(x):
+    """``(sin(x), cos(x))`` for float64 ``x`` with ``|x| <= 1e5`` (NaN for NaN and inf)."""
+    q = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - q * _PIO2_1) - q * _PIO2_2) - q * _PIO2_3
+    z = r * r
+    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (
+        ((1.0 - w) - hz) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    )
+    qi = np.int64(q)
+    odd = (qi & _I1) != 0
+    sv = c if odd else s
+    cv = s if odd else c
+    sv = -sv if (qi & _I2) != 0 else sv
+    cv = -cv if ((qi + _I1) & _I2) != 0 else cv
+    return sv, cv
