@@ -40,6 +40,8 @@ import math
 import numba as nb
 import numpy as np
 
+from estimators._vmath import vexp
+
 #: As in :mod:`estimators._kernels` (no nnan/ninf).
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
@@ -51,11 +53,6 @@ CLIP = -700.0
 
 def _jit(fn):
     return nb.njit(cache=True, fastmath=_FM, error_model="numpy")(fn)
-
-
-@nb.njit(inline="always", fastmath=_FM, error_model="numpy")
-def _exp(x):
-    return math.exp(x)
 
 
 @_jit
@@ -153,31 +150,34 @@ def grid_ranking(x, y, w, radius):
 
 
 @_jit
-def candidate_rows(x, y, w, radius, candidates):
-    """The particles whose exact potential is computed, in ascending index order."""
-    n = x.shape[0]
-    m = candidates
-    if n <= m:
-        return np.arange(n)
-    rank = grid_ranking(x, y, w, radius)
-    cut = np.partition(rank, n - m)[n - m]  # the m-th largest rank
-    above = 0
+def top_rows(rank, m):
+    """Indices of the ``m`` largest ``rank`` values, ascending (ties at the cut: the lower
+    indices). ``m <= N``."""
+    n = rank.shape[0]
+    cut = np.partition(rank, n - m)[n - m]  # the m-th largest
+    ties = m
     for i in range(n):
         if rank[i] > cut:
-            above += 1
-    ties = m - above
+            ties -= 1
     rows = np.empty(m, dtype=np.int64)
     j = 0
     for i in range(n):
         v = rank[i]
-        if v > cut:
+        if v > cut or (v == cut and ties > 0):
+            if v == cut:
+                ties -= 1
             rows[j] = i
             j += 1
-        elif v == cut and ties > 0:
-            rows[j] = i
-            j += 1
-            ties -= 1
     return rows
+
+
+@_jit
+def candidate_rows(x, y, w, radius, candidates):
+    """The particles whose exact potential is computed, in ascending index order."""
+    n = x.shape[0]
+    if n <= candidates:
+        return np.arange(n)
+    return top_rows(grid_ranking(x, y, w, radius), candidates)
 
 
 @_jit
@@ -195,7 +195,7 @@ def potentials(x, y, w, radius, rows):
             dy = yi - y[j]
             e = -alpha * (dx * dx + dy * dy)
             e = e if e > CLIP else CLIP
-            acc += w[j] * _exp(e)
+            acc += w[j] * vexp(e)
         out[c] = acc
     return out
 
