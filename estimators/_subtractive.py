@@ -23,11 +23,18 @@ same positions, weights, ``radius`` and ``candidates``, by the same steps:
    exact ties; numpy's order of candidates is ``argpartition``'s, so on exact potential ties
    the two may pick different, equally good particles: the same position).
 
-Arithmetic differs from numpy's only in rounding (summation order, fused multiply-adds): the
-ranks and potentials agree to ~1e-15 relative, so the pick is the same except when two
-candidates' potentials, or the ranks at the cut, are equal to that level (the tests check both
-cases). The pair loop of step 3 (``candidates x N`` kernel evaluations, the dominant cost) has
-no calls in its innermost loop but the inlined exponential.
+Step 3 runs in two stages with the same answer as evaluating every candidate exactly
+(:func:`best_row`): every candidate's potential with a cheaper exponential (a degree-7
+polynomial, relative error below :data:`SCREEN_REL` = 1e-8: :func:`screened_potentials`), then
+the exact potential (:func:`estimators._vmath.vexp`, 2 ulp) only for the candidates within that
+error of the best, which include every maximiser (on the seed PF's clouds: one candidate).
+The pair loops (``candidates x N`` kernel evaluations, the dominant cost) have no calls in
+their innermost loop but the inlined exponential, so LLVM vectorises them.
+
+Arithmetic differs from numpy's only in rounding (summation order, fused multiply-adds, the
+exponential's 2 ulp): the ranks and potentials agree to ~1e-15 relative, so the pick is the same
+except when two candidates' potentials, or the ranks at the cut, are equal to that level (the
+tests check both cases).
 
 Weights must be finite and ``>= 0`` (normalised or not: the pick does not depend on their
 scale). ``subtractive_exact`` has no kernel (its O(N^2) cost is the point of the fast method).
@@ -36,11 +43,15 @@ scale). ``subtractive_exact`` has no kernel (its O(N^2) cost is the point of the
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.core.extending import intrinsic
 
-from estimators._vmath import vexp
+from estimators._vmath import _i64_as_f64, vexp
 
 #: As in :mod:`estimators._kernels` (no nnan/ninf).
 _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -49,10 +60,39 @@ _FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 MAX_GRID = 128
 TRUNCATE = 3.5
 CLIP = -700.0
+#: Bound on the relative error of :func:`_exp_screen` on ``[-700, 0]`` (measured: 7e-9; the
+#: Taylor remainder ``(ln2/2)^8 / 8! * e^(ln2/2)`` is 7.5e-9).
+SCREEN_REL = 1e-8
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of ln 2, as in estimators._vmath
+_LN2_LO = 1.90821492927058770002e-10
+#: 1.5 * 2**52 + 1023: ``x + _SHIFT`` rounds ``x`` to an integer ``k`` held, plus the exponent
+#: bias, in the low mantissa bits (|k| < 2**51), so ``bits << 52`` is the double ``2**k``.
+_SHIFT = 6755399441055744.0 + 1023.0
+_I52 = np.int64(52)
+_T2 = 1.0 / 2.0
+_T3 = 1.0 / 6.0
+_T4 = 1.0 / 24.0
+_T5 = 1.0 / 120.0
+_T6 = 1.0 / 720.0
+_T7 = 1.0 / 5040.0
 
 
 def _jit(fn):
     return nb.njit(cache=True, fastmath=_FM, error_model="numpy")(fn)
+
+
+def _bitcast_f64_i64(typingctx, x):
+    """Reinterpret the bits of a float64 as an int64 (an LLVM ``bitcast``)."""
+    sig = types.int64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
+_f64_as_i64: Any = intrinsic(_bitcast_f64_i64)
 
 
 @_jit
@@ -107,11 +147,9 @@ def grid_ranking(x, y, w, radius):
     sc = math.sqrt(max((sigma / cell) ** 2 - 1.0 / 3.0, 0.25))
     k = gaussian_taps(sc)
     r = (k.shape[0] - 1) // 2
-    taps = 2 * r + 1
-    # The binned weights, with r zero rows above and below (mode="constant" along axis 0).
-    g = np.zeros((sx + 2 * r, sy))
+    g = np.zeros((sx, sy))
     for i in range(n):
-        a = bx[i] + r
+        a = bx[i]
         b = by[i]
         ux = fx[i]
         uy = fy[i]
@@ -120,20 +158,28 @@ def grid_ranking(x, y, w, radius):
         g[a + 1, b] += wi * (ux * (1.0 - uy))
         g[a, b + 1] += wi * ((1.0 - ux) * uy)
         g[a + 1, b + 1] += wi * (ux * uy)
-    # Axis 0, into h with r zero columns either side (mode="constant" along axis 1).
-    h = np.zeros((sx, sy + 2 * r))
+    # The separable smoothing, axis 0 then axis 1, over the taps that meet the grid (the
+    # zero padding of mode="constant" contributes nothing).
+    h = np.zeros((sx, sy))
     for a in range(sx):
-        for t in range(taps):
-            kt = k[t]
+        hrow = h[a]
+        for i in range(max(0, a - r), min(sx, a + r + 1)):
+            kt = k[i - a + r]
+            grow = g[i]
             for b in range(sy):
-                h[a, r + b] += kt * g[a + t, b]
-    # Axis 1.
+                hrow[b] += kt * grow[b]
     s = np.zeros((sx, sy))
     for a in range(sx):
-        for t in range(taps):
+        srow = s[a]
+        hrow = h[a]
+        for t in range(max(0, r - sy + 1), min(2 * r + 1, r + sy)):
             kt = k[t]
-            for b in range(sy):
-                s[a, b] += kt * h[a, b + t]
+            d = t - r
+            lo = max(0, -d)
+            src = hrow[lo + d : min(sy, sy - d) + d]
+            dst = srow[lo : min(sy, sy - d)]
+            for b in range(dst.shape[0]):
+                dst[b] += kt * src[b]
     rank = np.empty(n)
     for i in range(n):
         a = bx[i]
@@ -150,11 +196,46 @@ def grid_ranking(x, y, w, radius):
 
 
 @_jit
+def kth_smallest(a, k):
+    """The ``k``-th smallest entry (0-based) of ``a``, reordering ``a`` (Hoare's quickselect
+    with a median-of-three pivot; ``a`` without NaN)."""
+    lo = 0
+    hi = a.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i = lo
+        j = hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return a[k]
+    return a[k]
+
+
+@_jit
 def top_rows(rank, m):
     """Indices of the ``m`` largest ``rank`` values, ascending (ties at the cut: the lower
     indices). ``m <= N``."""
     n = rank.shape[0]
-    cut = np.partition(rank, n - m)[n - m]  # the m-th largest
+    cut = kth_smallest(rank.copy(), n - m)  # the m-th largest
     ties = m
     for i in range(n):
         if rank[i] > cut:
@@ -200,16 +281,82 @@ def potentials(x, y, w, radius, rows):
     return out
 
 
+@nb.njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _exp_screen(x):
+    """``exp(x)`` for ``x`` in ``[-700, 0]`` within :data:`SCREEN_REL` (degree-7 Taylor
+    polynomial after Cody-Waite reduction; no range checks: the caller clips). Compiled with
+    ``contract`` only, so ``t - _SHIFT`` is not folded away."""
+    t = x * _LOG2E + _SHIFT
+    k = t - _SHIFT  # round(x / ln 2)
+    r = (x - k * _LN2_HI) - k * _LN2_LO
+    p = _T6 + r * _T7
+    p = _T5 + r * p
+    p = _T4 + r * p
+    p = _T3 + r * p
+    p = _T2 + r * p
+    p = 1.0 + r * p
+    p = 1.0 + r * p
+    return p * _i64_as_f64(_f64_as_i64(t) << _I52)
+
+
+@_jit
+def screened_potentials(x, y, w, radius, rows):
+    """The potentials of ``rows`` with :func:`_exp_screen`: within a relative
+    ``SCREEN_REL + 2 N 2^-53`` of :func:`potentials`."""
+    n = x.shape[0]
+    alpha = 4.0 / (radius * radius)
+    out = np.empty(rows.shape[0])
+    for c in range(rows.shape[0]):
+        xi = x[rows[c]]
+        yi = y[rows[c]]
+        acc = 0.0
+        for j in range(n):
+            dx = xi - x[j]
+            dy = yi - y[j]
+            e = -alpha * (dx * dx + dy * dy)
+            e = e if e > CLIP else CLIP
+            acc += w[j] * _exp_screen(e)
+        out[c] = acc
+    return out
+
+
+@_jit
+def best_row(x, y, w, radius, rows):
+    """The entry of ``rows`` of highest :func:`potentials` (the first one on ties).
+
+    Two stages, the same answer as ``argmax(potentials(...))``: every candidate's potential
+    with the cheaper :func:`_exp_screen` (``Q_c`` within a relative ``rho`` of ``P_c``), then
+    ``P_c`` only for the contenders ``Q_c >= Q_max (1 - rho) / (1 + rho)``, which include
+    every maximiser of ``P``.
+    """
+    q = screened_potentials(x, y, w, radius, rows)
+    rho = SCREEN_REL + 2.0 * x.shape[0] * 2.0**-53
+    qmax = q.max()
+    floor = qmax * ((1.0 - rho) / (1.0 + rho))
+    m = 0
+    for c in range(rows.shape[0]):
+        if q[c] >= floor:
+            m += 1
+    contenders = np.empty(m, dtype=np.int64)
+    m = 0
+    for c in range(rows.shape[0]):
+        if q[c] >= floor:
+            contenders[m] = rows[c]
+            m += 1
+    if m == 1:
+        return contenders[0]
+    pot = potentials(x, y, w, radius, contenders)
+    best = 0
+    for c in range(1, m):
+        if pot[c] > pot[best]:
+            best = c
+    return contenders[best]
+
+
 @_jit
 def pick(x, y, w, radius, candidates):
     """Index of Chiu's first cluster centre by the fast method (see the module docstring)."""
-    rows = candidate_rows(x, y, w, radius, candidates)
-    pot = potentials(x, y, w, radius, rows)
-    best = 0
-    for c in range(1, rows.shape[0]):
-        if pot[c] > pot[best]:
-            best = c
-    return rows[best]
+    return best_row(x, y, w, radius, candidate_rows(x, y, w, radius, candidates))
 
 
 def subtractive_pick(

@@ -121,6 +121,38 @@ def test_grid_ranking_and_taps_match_numpy() -> None:
         np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-14 * want.max())
 
 
+@settings(max_examples=150, deadline=None)
+@given(clouds(), st.booleans())
+def test_two_stage_potentials_give_the_exact_argmax(
+    cloud: tuple[np.ndarray, np.ndarray, float, int], duplicates: bool
+) -> None:
+    """The screened potentials are within their stated error of the exact ones, and the
+    two-stage pick is the exact argmax (the first on ties), also with exact ties."""
+    p, w, radius, m = cloud
+    x, y = p[:, 0].copy(), p[:, 1].copy()
+    if duplicates:
+        x[: len(x) // 2], y[: len(y) // 2] = x[0], y[0]
+    rows = _subtractive.candidate_rows(x, y, w, radius, m)
+    exact = _subtractive.potentials(x, y, w, radius, rows)
+    screened = _subtractive.screened_potentials(x, y, w, radius, rows)
+    rho = _subtractive.SCREEN_REL + 2 * len(x) * 2.0**-53
+    assert np.all(np.abs(screened - exact) <= rho * exact)
+    assert _subtractive.best_row(x, y, w, radius, rows) == rows[int(np.argmax(exact))]
+
+
+def test_screening_exponential_and_quickselect() -> None:
+    xs = -np.linspace(0.0, 700.0, 400_001)
+    got = np.array([_subtractive._exp_screen(v) for v in xs[::7]])
+    assert np.max(np.abs(got / np.exp(xs[::7]) - 1.0)) < _subtractive.SCREEN_REL
+    rng = np.random.default_rng(2)
+    for a in (rng.random(1000), rng.integers(0, 5, 300).astype(float), np.ones(7), np.ones(1)):
+        for k in {0, len(a) // 2, len(a) - 1}:
+            assert _subtractive.kth_smallest(a.copy(), k) == np.partition(a, k)[k]
+    rank = np.array([0.5, 0.9, 0.5, 0.1, 0.9, 0.5])
+    assert _subtractive.top_rows(rank, 3).tolist() == [0, 1, 4]  # 0.5 tie: lowest index
+    assert _subtractive.top_rows(rank, 6).tolist() == list(range(6))
+
+
 def test_hand_computed_potentials() -> None:
     # r_a = 1: alpha = 4. Particles (0,0) (0.5,0) (0,1) (3,3), weights .4 .3 .2 .1.
     x = np.array([0.0, 0.5, 0.0, 3.0])
