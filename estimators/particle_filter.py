@@ -141,7 +141,8 @@ def compiled_support(
     if resampler not in COMPILED_RESAMPLERS:
         return f"resampler {getattr(resampler, '__name__', resampler)!r}"
     if compiled_extractor(extractor) is None:
-        return f"extractor {getattr(extractor, '__name__', extractor)!r}"
+        fn = extractor.func if isinstance(extractor, functools.partial) else extractor
+        return f"extractor {getattr(fn, '__name__', fn)!r}"
     return None
 
 

@@ -25,6 +25,12 @@ whose probe says it would take longer than ``--max-run-seconds`` runs only the f
 configuration in a fresh child process (``VmHWM`` of ``/proc/self/status`` after one run of
 at most 20 steps: the arrays are all allocated by then; the RSS of such a child before its run,
 imports and JIT cache loaded, is printed below the table).
+
+Below the table: the whole 1000-particle run of the compiled PF with fast subtractive clustering
+(the ``compiled-subtractive`` CSV row; the same filter with the weighted mean, timed in the same
+loop, beside it), the per-call time of every extractor on a 1000-particle cloud (numpy, and the
+compiled fast subtractive clustering, :func:`estimators._subtractive.pick`) and the per-step
+time of the EKF/UKF.
 """
 
 from __future__ import annotations
@@ -292,7 +298,7 @@ def available(name: str) -> str | None:
 def jit_warmup(sc: Scenario) -> float:
     """Seconds to compile (cold) or load from the cache (warm) the compiled kernels."""
     t0 = time.perf_counter()
-    for extractor in (extraction.mean, extraction.max_weight):
+    for extractor in (extraction.mean, extraction.max_weight, extraction.subtractive):
         pf = ParticleFilter(
             motion=sc.motion,
             measurement=sc.measurement,
@@ -365,15 +371,59 @@ def time_per_call(fn: Callable[[], object], min_seconds: float = 0.2) -> float:
 
 
 def extractor_table(n: int = 1000) -> list[tuple[str, float]]:
-    """Per-call time of every registered extractor on an ``n``-particle cloud (s)."""
+    """Per-call time of every registered extractor on an ``n``-particle cloud (s), numpy, and
+    of the compiled fast subtractive clustering (``subtractive (compiled)``: the kernel the
+    compiled PF calls, on the same cloud, without Python-side conversions)."""
+    from estimators import _subtractive
+
     rng = np.random.default_rng(0)
     pts = np.column_stack([rng.normal(5, 0.3, n), rng.normal(-5, 0.3, n), rng.normal(0, 0.05, n)])
     w = rng.dirichlet(np.ones(n))
     space = SeedMotion(mean_speed=0.4).state_space
-    return [
+    out = [
         (name, time_per_call(lambda f=fn: f(pts, w, space)))  # type: ignore[misc]
         for name, fn in sorted(extraction.EXTRACTORS.items())
     ]
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    r, m = extraction.DEFAULT_RADIUS, extraction.DEFAULT_CANDIDATES
+    pick = _subtractive.pick
+    got = int(pick(x, y, w, r, m))
+    if not np.array_equal(pts[got], extraction.subtractive(pts, w, space)):  # pragma: no cover
+        print("  warning: compiled and numpy subtractive picked different particles")
+    out.append(("subtractive (compiled)", time_per_call(lambda: pick(x, y, w, r, m))))
+    return out
+
+
+def subtractive_runs(sc: Scenario, repeats: int, n: int = 1000) -> dict[str, list[float]]:
+    """Filter seconds of whole compiled runs with fast subtractive clustering and, in the same
+    interleaved loop, with the weighted mean (``{"subtractive": [...], "mean": [...]}``), and
+    the ATE of each subtractive run (``"ate"``)."""
+    ep = sc.episode
+    out: dict[str, list[float]] = {"subtractive": [], "mean": [], "ate": []}
+    for rep in range(repeats):
+        for name, extractor in (("subtractive", extraction.subtractive), ("mean", extraction.mean)):
+            pf = ParticleFilter(
+                motion=sc.motion,
+                measurement=sc.measurement,
+                num_particles=n,
+                resampler=resampling.systematic,
+                extractor=extractor,
+                compiled=True,
+            )
+            fr = run_filter(
+                pf,
+                t=ep.t,
+                dt=ep.dt,
+                controls=ep.controls,
+                measurements=ep.measurements,
+                prior=sc.prior,
+                rng=np.random.default_rng(rep),
+                snapshot_every=0,
+            )
+            out[name].append(fr.runtime_s)
+            if name == "subtractive":
+                out["ate"].append(ate(fr.means, sc.truth))
+    return out
 
 
 def estimator_table(sc: Scenario) -> list[tuple[str, float]]:
@@ -490,9 +540,20 @@ def bench(
     print_table(rows)
     for name, mb in baselines.items():
         print(f"RSS of a {name} child before its run (imports, JIT cache loaded): {mb:.0f} MB")
-    print("\nper-call extraction time, 1000 particles (numpy implementations):")
+    sub: dict[str, list[float]] = {}
+    if "compiled" in run_impls:
+        sub = subtractive_runs(sc, max(repeats, 5))
+        med, med_mean = statistics.median(sub["subtractive"]), statistics.median(sub["mean"])
+        print(
+            f"\nwhole 1000-particle run ({T} steps), compiled, fast subtractive clustering: "
+            f"{med * 1e3:.1f} ms (median of {len(sub['subtractive'])}, "
+            f"{min(sub['subtractive']) * 1e3:.1f}-{max(sub['subtractive']) * 1e3:.1f}); "
+            f"the same filter with the weighted mean: {med_mean * 1e3:.1f} ms; "
+            f"ATE {statistics.median(sub['ate']):.3f} m"
+        )
+    print("\nper-call extraction time, 1000 particles (numpy, and the compiled subtractive):")
     for name, sec in extractor_table():
-        print(f"  {name:>12}: {sec * 1e6:9.1f} µs")
+        print(f"  {name:>22}: {sec * 1e6:9.1f} µs")
     others = estimator_table(sc)
     print("per-step time of the Kalman-type estimators (seed scenario):")
     if not others:
@@ -505,6 +566,24 @@ def bench(
         writer.writeheader()
         for r in rows:
             writer.writerow(r)
+        if sub:
+            med = statistics.median(sub["subtractive"])
+            sub_rates = [1000 * T / s for s in sub["subtractive"]]
+            writer.writerow(
+                {
+                    "implementation": "compiled-subtractive",
+                    "particles": 1000,
+                    "steps": T,
+                    "repeats": len(sub_rates),
+                    "rate_median": statistics.median(sub_rates),
+                    "rate_min": min(sub_rates),
+                    "rate_max": max(sub_rates),
+                    "filter_s_median": med,
+                    "whole_run_s": med,
+                    "ate_m": statistics.median(sub["ate"]),
+                    "note": "compiled PF with extractor=subtractive (fast), whole run",
+                }
+            )
         writer.writerow(
             {
                 "implementation": "compiled-jit-warmup",

@@ -35,8 +35,9 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     runs = [r for r in rows if r["implementation"] in bench.IMPLEMENTATIONS]
     ran = {r["implementation"] for r in runs}
     assert {"compiled", "numpy"} <= ran
+    printed = capsys.readouterr().out
     for name in set(bench.IMPLEMENTATIONS) - ran:  # a peer may be missing, never silently
-        assert f"skipping {name}" in capsys.readouterr().out
+        assert f"skipping {name}" in printed
     for r in runs:
         assert int(r["particles"]) == 300 and int(r["steps"]) >= 20
         assert float(r["rate_min"]) <= float(r["rate_median"]) <= float(r["rate_max"])
@@ -44,6 +45,10 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
         assert 0.0 < float(r["ate_m"]) < 1.5, r
     numpy_row = next(r for r in runs if r["implementation"] == "numpy")
     assert float(numpy_row["ratio_to_numpy"]) == pytest.approx(1.0)
+    sub = [r for r in rows if r["implementation"] == "compiled-subtractive"]
+    assert len(sub) == 1 and int(sub[0]["steps"]) == 1010 and float(sub[0]["whole_run_s"]) > 0
+    assert 0.0 < float(sub[0]["ate_m"]) < 1.5  # clustering tracks like the mean
+    assert "fast subtractive clustering" in printed and "subtractive (compiled)" in printed
     warm = [r for r in rows if r["implementation"] == "compiled-jit-warmup"]
     assert len(warm) == 1 and float(warm[0]["filter_s_median"]) > 0
 
