@@ -37,7 +37,12 @@ except when two candidates' potentials, or the ranks at the cut, are equal to th
 tests check both cases).
 
 Weights must be finite and ``>= 0`` (normalised or not: the pick does not depend on their
-scale). ``subtractive_exact`` has no kernel (its O(N^2) cost is the point of the fast method).
+scale). Positions that are not all finite (where the numpy method raises) never index outside
+the grid: the ranks are then the weights. ``subtractive_exact`` has no kernel (its O(N^2) cost
+is the point of the fast method).
+
+numba's on-disk cache of :func:`estimators._kernels.episode`, which inlines :func:`pick`, does
+not notice edits to this file: after changing it, delete ``estimators/__pycache__/*.nb[ic]``.
 """
 
 from __future__ import annotations
@@ -118,11 +123,15 @@ def grid_ranking(x, y, w, radius):
     sigma = radius / math.sqrt(8.0)
     lox = hix = x[0]
     loy = hiy = y[0]
-    for i in range(1, n):
+    total = 0.0  # NaN or infinite if any position is (or, harmlessly, if the sum overflows)
+    for i in range(n):
+        total += x[i] + y[i]
         lox = min(lox, x[i])
         hix = max(hix, x[i])
         loy = min(loy, y[i])
         hiy = max(hiy, y[i])
+    if not math.isfinite(total):  # no grid: floor(NaN) is no index
+        return w.copy()
     span = max(hix - lox, hiy - loy)
     cell = max(sigma / 4.0, span / (MAX_GRID - 2), 1e-12)
     bx = np.empty(n, dtype=np.int64)
@@ -371,4 +380,8 @@ def subtractive_pick(
         raise ValueError("subtractive_pick: x, y and w must be 1-D of one length")
     if xs.shape[0] == 0:
         raise ValueError("subtractive_pick: no particles")
+    if not (np.all(np.isfinite(ws)) and np.all(ws >= 0)):
+        raise ValueError("subtractive_pick: weights must be finite and >= 0")
+    if not (float(radius) > 0 and np.isfinite(float(radius))) or int(candidates) < 1:
+        raise ValueError("subtractive_pick: radius must be > 0 and candidates >= 1")
     return int(pick(xs, ys, ws, float(radius), int(candidates)))

@@ -205,6 +205,19 @@ def test_subtractive_pick_checks_its_arrays() -> None:
         _subtractive.subtractive_pick(np.zeros(3), np.zeros(2), np.ones(3), 0.3, 4)
     with pytest.raises(ValueError, match="no particles"):
         _subtractive.subtractive_pick(np.zeros(0), np.zeros(0), np.ones(0), 0.3, 4)
+    with pytest.raises(ValueError, match="weights"):
+        _subtractive.subtractive_pick(np.zeros(3), np.zeros(3), np.array([1.0, np.nan, 0]), 0.3, 2)
+    with pytest.raises(ValueError, match="candidates"):
+        _subtractive.subtractive_pick(np.zeros(3), np.zeros(3), np.ones(3), 0.3, 0)
+    # Non-finite positions (the numpy method raises): no grid, the ranks are the weights, and
+    # nothing is indexed outside the arrays.
+    x = np.array([0.0, np.nan, 1.0, 2.0, np.inf])
+    w = np.array([0.1, 0.2, 0.3, 0.25, 0.15])
+    np.testing.assert_array_equal(_subtractive.grid_ranking(x, np.zeros(5), w, 0.3), w)
+    for bad in (np.array([0.0, 1.0, 2.0, np.nan, 3.0]), np.array([0.0, 1.0, -np.inf, 2.0, 3.0])):
+        np.testing.assert_array_equal(_subtractive.grid_ranking(np.zeros(5), bad, w, 0.3), w)
+        np.testing.assert_array_equal(_subtractive.grid_ranking(bad, np.zeros(5), w, 0.3), w)
+    assert _subtractive.candidate_rows(x, np.zeros(5), w, 0.3, 2).tolist() == [2, 3]
 
 
 # -- inside the compiled PF ---------------------------------------------------------------------
