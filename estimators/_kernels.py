@@ -552,6 +552,7 @@ def _reweigh(P, lw, uniform_lw, lw_off, cand, lc, yref, refx, refy, sums, argmax
 
 @_jit
 def _gcum(lc, offs, fac, inv_total, n, k):
+    """The global cumulative weight of particle ``k`` (the last one pinned to 1)."""
     if k >= n - 1:
         return 1.0
     c = k // CHUNK
@@ -574,7 +575,12 @@ def _gsearch(lc, offs, fac, inv_total, n, u):
 
 def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc):
     """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
-    multinomial draw from the output chunk's stream), survivors gathered into ``Q``."""
+    multinomial draw from the output chunk's stream), survivors gathered into ``Q``.
+
+    The global cumulative weight is ``(offs[c] + fac[c] lc[k]) / total`` for ``k`` in chunk
+    ``c``: the ordered schemes walk it with the chunk's two factors kept at hand, so the
+    cumulative weights are never written out (one parallel region per pass, not two).
+    """
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
@@ -585,28 +591,45 @@ def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc):
                 anc[j] = _gsearch(lc, offs, fac, inv_total, n, _next(streams[c]))
         else:
             k = -1
+            kc = 0
+            kend = 0
+            o = 0.0
+            f = 0.0
             for j in range(lo, hi):
                 off = u0 if kind == SYSTEMATIC else _next(streams[c])
                 u = (j + off) / n
                 if k < 0:
                     k = _gsearch(lc, offs, fac, inv_total, n, u)
-                while k < n - 1 and _gcum(lc, offs, fac, inv_total, n, k) <= u:
+                    kc = k // CHUNK
+                    o = offs[kc]
+                    f = fac[kc]
+                    kend = min(n, (kc + 1) * CHUNK)
+                while k < n - 1 and (o + f * lc[k]) * inv_total <= u:
                     k += 1
+                    if k == kend and k < n:
+                        kc += 1
+                        o = offs[kc]
+                        f = fac[kc]
+                        kend = min(n, kend + CHUNK)
                 anc[j] = k
-        for j in range(lo, hi):
-            a = anc[j]
-            for r in range(5):
-                Q[r, j] = P[r, a]
+        _gather_chunk(P, Q, anc, lo, hi)
+
+
+@nb.njit(inline="always", fastmath=_FM, error_model="numpy")
+def _gather_chunk(P, Q, anc, lo, hi):
+    a = anc[lo:hi]
+    for r in range(5):
+        src = P[r]
+        dst = Q[r, lo:hi]
+        for j in range(hi - lo):
+            dst[j] = src[a[j]]
 
 
 def _gather(P, Q, anc):
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
-        for j in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            a = anc[j]
-            for r in range(5):
-                Q[r, j] = P[r, a]
+        _gather_chunk(P, Q, anc, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 _predict_weigh_s, _predict_weigh_p = _jit_pair(_predict_weigh)
