@@ -1,8 +1,7 @@
 """Compiled (numba) kernels of the particle filter's hot path for the built-in models.
 
-Recommended import: ``from estimators import _kernels`` (private: the public entry points are
-:class:`estimators.particle_filter.ParticleFilter` with ``compiled=...`` and the drop-in
-functions of :mod:`estimators.compiled`).
+Recommended import: ``from estimators import _kernels`` (private: the public entry point is
+:class:`estimators.particle_filter.ParticleFilter` with ``compiled=...``).
 
 Layout and randomness
 ---------------------
@@ -16,6 +15,14 @@ xoshiro256+ generator state ``streams[c]`` (four uint64 words drawn once from th
 order (:func:`draw_chunk`). The chunk layout does not depend on the number of threads, so the
 same seed gives the same numbers with 1, 2 or 64 threads, serial or parallel. Resampling draws
 from its own state ``streams[n_chunks]``.
+
+Vectorisation: the per-particle loops run over chunk-local views indexed from 0 (so LLVM sees
+non-negative indices) and call only :func:`estimators._vmath.vexp` and
+:func:`~estimators._vmath.vsincos`, branch-free arithmetic versions of ``exp`` and ``sincos``
+(numba's ``math.exp``/``math.sin`` are libm calls, one element at a time: PyPI's llvmlite has
+no SVML). LLVM then runs the motion, likelihood and weight loops 4 doubles per instruction;
+what stays scalar is the random-number generation, the chunk maximum, the running sum of the
+weights and the resampling walk.
 
 Each kernel is compiled twice from the same Python source: a serial version (small ``N``,
 where thread start-up costs more than it saves) and a ``parallel=True`` version; both give
@@ -228,7 +235,7 @@ def draws(streams: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return uni, nrm
 
 
-# -- small building blocks (also exposed for tests and estimators.compiled) ---------------------
+# -- small building blocks (also exposed for tests) ----------------------------------------------
 
 
 @_jit

@@ -526,10 +526,11 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     print("|---|---:|---:|---|---:|---:|---:|---:|")
     for r in rows:
         rss = f"{r['peak_rss_mb']:.0f} MB" if np.isfinite(r["peak_rss_mb"]) else "-"
+        ratio = f"{r['ratio_to_numpy']:.2f}x" if np.isfinite(r["ratio_to_numpy"]) else "-"
         print(
             f"| {r['implementation']} | {r['particles']:,} | {r['steps']} "
             f"| {fmt_rate(r['rate_median'])} ({r['rate_min'] / 1e6:.2f}-"
-            f"{r['rate_max'] / 1e6:.2f}) | {r['ratio_to_numpy']:.2f}x "
+            f"{r['rate_max'] / 1e6:.2f}) | {ratio} "
             f"| {r['whole_run_s']:.3g} s | {rss} | {r['ate_m']:.3f} m |"
         )
 
