@@ -580,7 +580,44 @@ def _gsearch(lc, offs, fac, inv_total, n, u):
     return lo if lo < n else n - 1
 
 
-def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc):
+@_jit
+def _bucket_table(lc, offs, fac, inv_total, n, tab):
+    """For multinomial draws: ``lc`` made the global cumulative weight in place (last value
+    pinned to 1) and ``tab[b] = min(#{k : gcum(k) <= b / n}, n - 1)``, so a draw ``u`` is
+    located from ``tab[floor(u n)]`` in a step or two on average instead of a binary search."""
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in range(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        g = lc[lo:hi]
+        o = offs[c]
+        f = fac[c]
+        for j in range(hi - lo):
+            g[j] = (o + f * g[j]) * inv_total
+    lc[n - 1] = 1.0
+    k = 0
+    for b in range(n):
+        u = b / n
+        while k < n - 1 and lc[k] <= u:
+            k += 1
+        tab[b] = k
+
+
+@_jit
+def _bucket_search(gc, tab, n, u):
+    """``min(#{k : gc[k] <= u}, n - 1)`` from the bucket table (exact: it walks back if
+    ``u n`` rounded up into the next bucket)."""
+    b = np.int64(u * n)
+    b = b if b < n else n - 1
+    k = tab[b]
+    while k > 0 and gc[k - 1] > u:
+        k -= 1
+    while k < n - 1 and gc[k] <= u:
+        k += 1
+    return k
+
+
+def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
     """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
     multinomial draw from the output chunk's stream), survivors gathered into ``Q``.
 
@@ -593,9 +630,9 @@ def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc):
     for c in prange(n_chunks):
         lo = c * CHUNK
         hi = min(n, lo + CHUNK)
-        if kind == MULTINOMIAL:
+        if kind == MULTINOMIAL:  # lc holds the global cumulative (_bucket_table)
             for j in range(lo, hi):
-                anc[j] = _gsearch(lc, offs, fac, inv_total, n, _next(streams[c]))
+                anc[j] = _bucket_search(lc, tab, n, _next(streams[c]))
         else:
             k = -1
             kc = 0
@@ -688,6 +725,7 @@ def _episode(
     n_chunks = (n + CHUNK - 1) // CHUNK
     lc = np.empty(n)
     anc = np.empty(n, dtype=np.int64)
+    tab = np.empty(n if resampler == MULTINOMIAL else 1, dtype=np.int64)
     sums = np.empty((n_chunks, NSUM))
     argmax = np.empty(n_chunks, dtype=np.int64)
     offs = np.empty(n_chunks)
@@ -837,10 +875,12 @@ def _episode(
                         _gather_s(P, Q, anc)
                 else:
                     u0 = _next(streams[n_chunks]) if resampler == SYSTEMATIC else 0.0
+                    if resampler == MULTINOMIAL:
+                        _bucket_table(lc, offs, fac, inv, n, tab)
                     if parallel:
-                        _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc)
+                        _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                     else:
-                        _resample_s(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc)
+                        _resample_s(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                 P, Q = Q, P
                 uniform_lw = True
                 lw_off = 0.0

@@ -8,6 +8,8 @@ from typing import Any
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from datasets.types import Episode
@@ -399,3 +401,29 @@ def test_prepare_pins_the_compiled_path_whatever_the_cache() -> None:
         compiled=False,
     )
     assert off.prepare() == 0.0 and not off.uses_compiled
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.sampled_from([0.0, 0.0, 1e-300, 1e-9, 0.5, 1.0, 3.0]), min_size=1, max_size=60),
+    st.lists(st.floats(min_value=0.0, max_value=1.0, exclude_max=True), min_size=1, max_size=40),
+)
+def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float]) -> None:
+    """The multinomial bucket table gives exactly the binary search's ancestors (zero weights:
+    repeated cumulative values; draws on and just below bucket edges included)."""
+    w = np.array(weights)
+    if w.sum() == 0:
+        w[-1] = 1.0
+    n = len(w)
+    lc = np.cumsum(w)  # one chunk: the local cumulative is the global one before scaling
+    offs, fac = np.zeros(1), np.ones(1)
+    tab = np.empty(n, dtype=np.int64)
+    g = lc.copy()
+    _kernels._bucket_table(g, offs, fac, 1.0 / lc[-1], n, tab)
+    ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total
+    ref_cum[-1] = 1.0
+    np.testing.assert_array_equal(g, ref_cum)
+    edges = [b / n for b in range(n)] + [np.nextafter(b / n, 0.0) for b in range(1, n)]
+    for u in list(draws) + edges:
+        want = min(int(np.searchsorted(ref_cum, u, side="right")), n - 1)
+        assert _kernels._bucket_search(g, tab, n, u) == want
