@@ -581,10 +581,8 @@ def _gsearch(lc, offs, fac, inv_total, n, u):
 
 
 @_jit
-def _bucket_table(lc, offs, fac, inv_total, n, tab):
-    """For multinomial draws: ``lc`` made the global cumulative weight in place (last value
-    pinned to 1) and ``tab[b] = min(#{k : gcum(k) <= b / n}, n - 1)``, so a draw ``u`` is
-    located from ``tab[floor(u n)]`` in a step or two on average instead of a binary search."""
+def _global_cumulative(lc, offs, fac, inv_total, n):
+    """``lc`` made the global cumulative weight in place (last value pinned to 1)."""
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in range(n_chunks):
         lo = c * CHUNK
@@ -595,10 +593,17 @@ def _bucket_table(lc, offs, fac, inv_total, n, tab):
         for j in range(hi - lo):
             g[j] = (o + f * g[j]) * inv_total
     lc[n - 1] = 1.0
+
+
+@_jit
+def _bucket_table(gc, n, tab):
+    """``tab[b] = min(#{k : gc[k] <= b / n}, n - 1)`` for the cumulative weights ``gc``, so a
+    draw ``u`` is located from ``tab[floor(u n)]`` in a step or two on average instead of a
+    binary search (multinomial draws, residual resampling's remainder)."""
     k = 0
     for b in range(n):
         u = b / n
-        while k < n - 1 and lc[k] <= u:
+        while k < n - 1 and gc[k] <= u:
             k += 1
         tab[b] = k
 
@@ -725,7 +730,7 @@ def _episode(
     n_chunks = (n + CHUNK - 1) // CHUNK
     lc = np.empty(n)
     anc = np.empty(n, dtype=np.int64)
-    tab = np.empty(n if resampler == MULTINOMIAL else 1, dtype=np.int64)
+    tab = np.empty(n if resampler in (MULTINOMIAL, RESIDUAL) else 1, dtype=np.int64)
     sums = np.empty((n_chunks, NSUM))
     argmax = np.empty(n_chunks, dtype=np.int64)
     offs = np.empty(n_chunks)
@@ -865,10 +870,10 @@ def _episode(
                     anc[: det.shape[0]] = det
                     if rest > 0:
                         rc = cumulative(res)
+                        _bucket_table(rc, n, tab)
                         st = streams[n_chunks]
                         for j in range(rest):
-                            q = _search_right(rc, 0, n, _next(st))
-                            anc[det.shape[0] + j] = q if q < n else n - 1
+                            anc[det.shape[0] + j] = _bucket_search(rc, tab, n, _next(st))
                     if parallel:
                         _gather_p(P, Q, anc)
                     else:
@@ -876,7 +881,8 @@ def _episode(
                 else:
                     u0 = _next(streams[n_chunks]) if resampler == SYSTEMATIC else 0.0
                     if resampler == MULTINOMIAL:
-                        _bucket_table(lc, offs, fac, inv, n, tab)
+                        _global_cumulative(lc, offs, fac, inv, n)
+                        _bucket_table(lc, n, tab)
                     if parallel:
                         _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                     else:

@@ -419,7 +419,8 @@ def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float])
     offs, fac = np.zeros(1), np.ones(1)
     tab = np.empty(n, dtype=np.int64)
     g = lc.copy()
-    _kernels._bucket_table(g, offs, fac, 1.0 / lc[-1], n, tab)
+    _kernels._global_cumulative(g, offs, fac, 1.0 / lc[-1], n)
+    _kernels._bucket_table(g, n, tab)
     ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total
     ref_cum[-1] = 1.0
     np.testing.assert_array_equal(g, ref_cum)
