@@ -42,12 +42,17 @@ import math
 import os
 import types
 
-# GNU OpenMP threads spin at barriers by default; on a shared machine (the norm: laptops,
-# CI runners, this project's 2-core box) a spinning thread that is descheduled stalls every
-# step, and the parallel kernels ran 3x *slower* than the serial ones in our measurements.
-# Passive waiting removes that; set OMP_WAIT_POLICY yourself to choose otherwise. (Read when
-# numba starts its OpenMP pool, at the first parallel call, so setting it here is in time.)
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# GNU OpenMP threads spin at barriers for 300,000 iterations by default; on a shared machine
+# (the norm: laptops, CI runners, this project's 2-core box) a spinning thread that is
+# descheduled stalls every step, and the parallel kernels ran 3x *slower* than the serial ones
+# in our measurements. Fully passive waiting (OMP_WAIT_POLICY=PASSIVE) fixes that but pays a
+# futex wake-up at every one of the two parallel regions of a step (N = 1e5 on an idle
+# machine: 46-48 M particle-steps/s). A short spin (10,000 iterations, some microseconds)
+# bridges the serial gap between the regions and then sleeps: 67-89 M/s there. Set
+# OMP_WAIT_POLICY or GOMP_SPINCOUNT yourself to choose otherwise. (Read when numba starts its
+# OpenMP pool, at the first parallel call, so setting it here is in time.)
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 import numba as nb
 import numpy as np
