@@ -1,8 +1,7 @@
 """Compiled (numba) kernels of the particle filter's hot path for the built-in models.
 
-Recommended import: ``from estimators import _kernels`` (private: the public entry points are
-:class:`estimators.particle_filter.ParticleFilter` with ``compiled=...`` and the drop-in
-functions of :mod:`estimators.compiled`).
+Recommended import: ``from estimators import _kernels`` (private: the public entry point is
+:class:`estimators.particle_filter.ParticleFilter` with ``compiled=...``).
 
 Layout and randomness
 ---------------------
@@ -16,6 +15,14 @@ xoshiro256+ generator state ``streams[c]`` (four uint64 words drawn once from th
 order (:func:`draw_chunk`). The chunk layout does not depend on the number of threads, so the
 same seed gives the same numbers with 1, 2 or 64 threads, serial or parallel. Resampling draws
 from its own state ``streams[n_chunks]``.
+
+Vectorisation: the per-particle loops run over chunk-local views indexed from 0 (so LLVM sees
+non-negative indices) and call only :func:`estimators._vmath.vexp` and
+:func:`~estimators._vmath.vsincos`, branch-free arithmetic versions of ``exp`` and ``sincos``
+(numba's ``math.exp``/``math.sin`` are libm calls, one element at a time: PyPI's llvmlite has
+no SVML). LLVM then runs the motion, likelihood and weight loops 4 doubles per instruction;
+what stays scalar is the random-number generation, the chunk maximum, the running sum of the
+weights and the resampling walk.
 
 Each kernel is compiled twice from the same Python source: a serial version (small ``N``,
 where thread start-up costs more than it saves) and a ``parallel=True`` version; both give
@@ -36,12 +43,17 @@ import math
 import os
 import types
 
-# GNU OpenMP threads spin at barriers by default; on a shared machine (the norm: laptops,
-# CI runners, this project's 2-core box) a spinning thread that is descheduled stalls every
-# step, and the parallel kernels ran 3x *slower* than the serial ones in our measurements.
-# Passive waiting removes that; set OMP_WAIT_POLICY yourself to choose otherwise. (Read when
-# numba starts its OpenMP pool, at the first parallel call, so setting it here is in time.)
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# GNU OpenMP threads spin at barriers for 300,000 iterations by default; on a shared machine
+# (the norm: laptops, CI runners, this project's 2-core box) a spinning thread that is
+# descheduled stalls every step, and the parallel kernels ran 3x *slower* than the serial ones
+# in our measurements. Fully passive waiting (OMP_WAIT_POLICY=PASSIVE) fixes that but pays a
+# futex wake-up at every one of the two parallel regions of a step (N = 1e5 on an idle
+# machine: 46-48 M particle-steps/s). A short spin (10,000 iterations, some microseconds)
+# bridges the serial gap between the regions and then sleeps: 67-89 M/s there. Set
+# OMP_WAIT_POLICY or GOMP_SPINCOUNT yourself to choose otherwise. (Read when numba starts its
+# OpenMP pool, at the first parallel call, so setting it here is in time.)
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 import numba as nb
 import numpy as np
@@ -230,7 +242,7 @@ def draws(streams: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return uni, nrm
 
 
-# -- small building blocks (also exposed for tests and estimators.compiled) ---------------------
+# -- small building blocks (also exposed for tests) ----------------------------------------------
 
 
 @_jit
@@ -554,6 +566,7 @@ def _reweigh(P, lw, uniform_lw, lw_off, cand, lc, yref, refx, refy, sums, argmax
 
 @_jit
 def _gcum(lc, offs, fac, inv_total, n, k):
+    """The global cumulative weight of particle ``k`` (the last one pinned to 1)."""
     if k >= n - 1:
         return 1.0
     c = k // CHUNK
@@ -574,41 +587,105 @@ def _gsearch(lc, offs, fac, inv_total, n, u):
     return lo if lo < n else n - 1
 
 
-def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc):
+@_jit
+def _global_cumulative(lc, offs, fac, inv_total, n):
+    """``lc`` made the global cumulative weight in place (last value pinned to 1)."""
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in range(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        g = lc[lo:hi]
+        o = offs[c]
+        f = fac[c]
+        for j in range(hi - lo):
+            g[j] = (o + f * g[j]) * inv_total
+    lc[n - 1] = 1.0
+
+
+@_jit
+def _bucket_table(gc, n, tab):
+    """``tab[b] = min(#{k : gc[k] <= b / n}, n - 1)`` for the cumulative weights ``gc``, so a
+    draw ``u`` is located from ``tab[floor(u n)]`` in a step or two on average instead of a
+    binary search (multinomial draws, residual resampling's remainder)."""
+    k = 0
+    for b in range(n):
+        u = b / n
+        while k < n - 1 and gc[k] <= u:
+            k += 1
+        tab[b] = k
+
+
+@_jit
+def _bucket_search(gc, tab, n, u):
+    """``min(#{k : gc[k] <= u}, n - 1)`` from the bucket table (exact: it walks back if
+    ``u n`` rounded up into the next bucket)."""
+    b = np.int64(u * n)
+    b = b if b < n else n - 1
+    k = tab[b]
+    while k > 0 and gc[k - 1] > u:
+        k -= 1
+    while k < n - 1 and gc[k] <= u:
+        k += 1
+    return k
+
+
+def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
     """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
-    multinomial draw from the output chunk's stream), survivors gathered into ``Q``."""
+    multinomial draw from the output chunk's stream), survivors gathered into ``Q``.
+
+    The global cumulative weight is ``(offs[c] + fac[c] lc[k]) / total`` for ``k`` in chunk
+    ``c``: the ordered schemes walk it with the chunk's two factors kept at hand, so the
+    cumulative weights are never written out (one parallel region per pass, not two).
+    """
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         lo = c * CHUNK
         hi = min(n, lo + CHUNK)
-        if kind == MULTINOMIAL:
+        if kind == MULTINOMIAL:  # lc holds the global cumulative (_bucket_table)
             for j in range(lo, hi):
-                anc[j] = _gsearch(lc, offs, fac, inv_total, n, _next(streams[c]))
+                anc[j] = _bucket_search(lc, tab, n, _next(streams[c]))
         else:
             k = -1
+            kc = 0
+            kend = 0
+            o = 0.0
+            f = 0.0
             for j in range(lo, hi):
                 off = u0 if kind == SYSTEMATIC else _next(streams[c])
                 u = (j + off) / n
                 if k < 0:
                     k = _gsearch(lc, offs, fac, inv_total, n, u)
-                while k < n - 1 and _gcum(lc, offs, fac, inv_total, n, k) <= u:
+                    kc = k // CHUNK
+                    o = offs[kc]
+                    f = fac[kc]
+                    kend = min(n, (kc + 1) * CHUNK)
+                while k < n - 1 and (o + f * lc[k]) * inv_total <= u:
                     k += 1
+                    if k == kend and k < n:
+                        kc += 1
+                        o = offs[kc]
+                        f = fac[kc]
+                        kend = min(n, kend + CHUNK)
                 anc[j] = k
-        for j in range(lo, hi):
-            a = anc[j]
-            for r in range(5):
-                Q[r, j] = P[r, a]
+        _gather_chunk(P, Q, anc, lo, hi)
+
+
+@nb.njit(inline="always", fastmath=_FM, error_model="numpy")
+def _gather_chunk(P, Q, anc, lo, hi):
+    a = anc[lo:hi]
+    for r in range(5):
+        src = P[r]
+        dst = Q[r, lo:hi]
+        for j in range(hi - lo):
+            dst[j] = src[a[j]]
 
 
 def _gather(P, Q, anc):
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
-        for j in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            a = anc[j]
-            for r in range(5):
-                Q[r, j] = P[r, a]
+        _gather_chunk(P, Q, anc, c * CHUNK, min(n, (c + 1) * CHUNK))
 
 
 _predict_weigh_s, _predict_weigh_p = _jit_pair(_predict_weigh)
@@ -664,6 +741,7 @@ def _episode(
     n_chunks = (n + CHUNK - 1) // CHUNK
     lc = np.empty(n)
     anc = np.empty(n, dtype=np.int64)
+    tab = np.empty(n if resampler in (MULTINOMIAL, RESIDUAL) else 1, dtype=np.int64)
     sums = np.empty((n_chunks, NSUM))
     argmax = np.empty(n_chunks, dtype=np.int64)
     offs = np.empty(n_chunks)
@@ -812,20 +890,23 @@ def _episode(
                     anc[: det.shape[0]] = det
                     if rest > 0:
                         rc = cumulative(res)
+                        _bucket_table(rc, n, tab)
                         st = streams[n_chunks]
                         for j in range(rest):
-                            q = _search_right(rc, 0, n, _next(st))
-                            anc[det.shape[0] + j] = q if q < n else n - 1
+                            anc[det.shape[0] + j] = _bucket_search(rc, tab, n, _next(st))
                     if parallel:
                         _gather_p(P, Q, anc)
                     else:
                         _gather_s(P, Q, anc)
                 else:
                     u0 = _next(streams[n_chunks]) if resampler == SYSTEMATIC else 0.0
+                    if resampler == MULTINOMIAL:
+                        _global_cumulative(lc, offs, fac, inv, n)
+                        _bucket_table(lc, n, tab)
                     if parallel:
-                        _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc)
+                        _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                     else:
-                        _resample_s(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc)
+                        _resample_s(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                 P, Q = Q, P
                 uniform_lw = True
                 lw_off = 0.0
