@@ -49,6 +49,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+# Single-threaded BLAS for every implementation (unless you set it): OpenBLAS's helper threads
+# spin for a while after each call, and after a peer's run they took the second core from the
+# next run's threads. Measured at N = 1e5 (`--sizes 1e5 --max-run-seconds 4 --no-rss`), every
+# implementation was as fast or faster with it: compiled 73.0 vs 61.2 M particle-steps/s,
+# numpy 5.41 vs 4.94, particles 8.45 vs 7.78, filterpy 2.58 vs 2.37, pfilter 1.94 vs 1.88.
+# (Set before numpy is imported; `python -m eval.bench` imports nothing that loads it first.)
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import numpy as np
 
 from datasets import DEFAULT_DATASET
@@ -472,7 +481,11 @@ def bench(
     max_run_seconds: float,
     out_csv: Path,
     rss: bool,
+    pause: float = 0.3,
 ) -> list[dict[str, Any]]:
+    """The interleaved runs; ``pause`` seconds of idling before each timed run let other
+    implementations' helper threads (OpenBLAS spins for a while after each call) go to sleep
+    before the next run, whose threads would otherwise share the cores with them."""
     sc = seed_scenario()
     T = sc.n_steps
     skipped = {name: why for name in impls if (why := available(name)) is not None}
@@ -504,6 +517,7 @@ def bench(
         for n in sizes:
             for name in run_impls:
                 k = steps[name, n]
+                time.sleep(pause)
                 means, sec = RUNNERS[name](sc, n, rep, k)
                 rates[name, n].append(n * k / sec)
                 secs[name, n].append(sec)
@@ -639,14 +653,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="N = 1e3, 1e4; 2 repeats; short runs")
     ap.add_argument("--no-rss", action="store_true", help="skip the child-process RSS runs")
     ap.add_argument("--out", type=Path, default=Path("outputs/bench/bench.csv"))
+    ap.add_argument(
+        "--pause", type=float, default=0.3, help="idle seconds before each timed run (0.3)"
+    )
     args = ap.parse_args(argv)
     impls = tuple(s.strip() for s in args.impls.split(",") if s.strip())
     bad = sorted(set(impls) - set(IMPLEMENTATIONS))
-    if bad or args.repeats < 1 or args.max_run_seconds <= 0:
+    if bad or args.repeats < 1 or args.max_run_seconds <= 0 or args.pause < 0:
         print(
             f"error: unknown implementation(s) {bad}; valid: {', '.join(IMPLEMENTATIONS)}"
             if bad
-            else "error: --repeats must be >= 1 and --max-run-seconds > 0",
+            else "error: --repeats must be >= 1, --max-run-seconds > 0 and --pause >= 0",
             file=sys.stderr,
         )
         return 2
@@ -655,8 +672,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         sizes = tuple(s for s in sizes if s <= 10_000) or (1_000,)
         repeats, limit = min(repeats, 2), min(limit, 3.0)
+        args.pause = min(args.pause, 0.05)
     os.environ.setdefault("PYTHONHASHSEED", "0")
-    bench(sizes, impls, repeats, limit, args.out, not args.no_rss)
+    bench(sizes, impls, repeats, limit, args.out, not args.no_rss, args.pause)
     return 0
 
 
