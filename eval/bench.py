@@ -405,12 +405,18 @@ def extractor_table(n: int = 1000) -> list[tuple[str, float]]:
 
 def subtractive_runs(sc: Scenario, repeats: int, n: int = 1000) -> dict[str, list[float]]:
     """Filter seconds of whole compiled runs with fast subtractive clustering and, in the same
-    interleaved loop, with the weighted mean (``{"subtractive": [...], "mean": [...]}``), and
-    the ATE of each subtractive run (``"ate"``)."""
+    interleaved loop, with the weighted mean and with max-weight
+    (``{"subtractive": [...], "mean": [...], "max_weight": [...]}``), and the ATE of each
+    subtractive run (``"ate"``)."""
     ep = sc.episode
-    out: dict[str, list[float]] = {"subtractive": [], "mean": [], "ate": []}
+    out: dict[str, list[float]] = {"subtractive": [], "mean": [], "max_weight": [], "ate": []}
+    extractors = (
+        ("subtractive", extraction.subtractive),
+        ("mean", extraction.mean),
+        ("max_weight", extraction.max_weight),
+    )
     for rep in range(repeats):
-        for name, extractor in (("subtractive", extraction.subtractive), ("mean", extraction.mean)):
+        for name, extractor in extractors:
             pf = ParticleFilter(
                 motion=sc.motion,
                 measurement=sc.measurement,
@@ -562,7 +568,9 @@ def bench(
             f"\nwhole 1000-particle run ({T} steps), compiled, fast subtractive clustering: "
             f"{med * 1e3:.1f} ms (median of {len(sub['subtractive'])}, "
             f"{min(sub['subtractive']) * 1e3:.1f}-{max(sub['subtractive']) * 1e3:.1f}); "
-            f"the same filter with the weighted mean: {med_mean * 1e3:.1f} ms; "
+            f"the same filter with the weighted mean: {med_mean * 1e3:.1f} ms, with max-weight: "
+            f"{statistics.median(sub['max_weight']) * 1e3:.1f} ms "
+            f"({min(sub['max_weight']) * 1e3:.1f}-{max(sub['max_weight']) * 1e3:.1f}); "
             f"ATE {statistics.median(sub['ate']):.3f} m"
         )
     print("\nper-call extraction time, 1000 particles (numpy, and the compiled subtractive):")

@@ -49,6 +49,7 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert len(sub) == 1 and int(sub[0]["steps"]) == 1010 and float(sub[0]["whole_run_s"]) > 0
     assert 0.0 < float(sub[0]["ate_m"]) < 1.5  # clustering tracks like the mean
     assert "fast subtractive clustering" in printed and "subtractive (compiled)" in printed
+    assert "with max-weight:" in printed
     warm = [r for r in rows if r["implementation"] == "compiled-jit-warmup"]
     assert len(warm) == 1 and float(warm[0]["filter_s_median"]) > 0
 
