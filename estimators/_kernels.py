@@ -47,9 +47,9 @@ import types
 # (the norm: laptops, CI runners, this project's 2-core box) a spinning thread that is
 # descheduled stalls every step, and the parallel kernels ran 3x *slower* than the serial ones
 # in our measurements. Fully passive waiting (OMP_WAIT_POLICY=PASSIVE) fixes that but pays a
-# futex wake-up at every one of the two parallel regions of a step (N = 1e5 on an idle
-# machine: 46-48 M particle-steps/s). A short spin (10,000 iterations, some microseconds)
-# bridges the serial gap between the regions and then sleeps: 67-89 M/s there. Set
+# futex wake-up at every one of the two parallel regions of a step (whole runs at N = 1e5 on
+# an idle machine: 49.9 M particle-steps/s). A short spin (10,000 iterations, some
+# microseconds) bridges the serial gap between the regions and then sleeps: 66.5 M/s. Set
 # OMP_WAIT_POLICY or GOMP_SPINCOUNT yourself to choose otherwise. (Read when numba starts its
 # OpenMP pool, at the first parallel call, so setting it here is in time.)
 if "OMP_WAIT_POLICY" not in os.environ:
