@@ -474,6 +474,9 @@ def _weigh_chunk(P, cand, lc, lo, hi, refx, refy, yref, sums, argmax, c):
 
 def _predict_weigh(
     P,
+    S,
+    anc,
+    gather,
     lw,
     uniform_lw,
     lw_off,
@@ -493,7 +496,12 @@ def _predict_weigh(
     sums,
     argmax,
 ):
-    """Pass 1 with the motion step (eq. 1-2) and ``cand = lw + log p(rows | x)`` (eq. 3-4)."""
+    """Pass 1 with the motion step (eq. 1-2) and ``cand = lw + log p(rows | x)`` (eq. 3-4).
+
+    The moved particles are written to ``P``: from ``S[:, anc]`` when ``gather`` (the last
+    resampling's survivors, gathered here chunk by chunk instead of in a pass of their own
+    through memory), else from ``P`` itself.
+    """
     n = P.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     k_rows = rows.shape[0]
@@ -516,10 +524,34 @@ def _predict_weigh(
         lwc = lw[lo:hi]
         ll = lc[lo:hi]
         # Motion (eq. 1-2) and the prior log-weights: vectorised (vsincos is plain arithmetic).
+        if gather:
+            # The survivors' x, y, cos, sin into chunk-local buffers first (a scalar gather),
+            # so the motion loop below reads contiguous memory and stays vectorised.
+            ac = anc[lo:hi]
+            gx = np.empty(m)
+            gy = np.empty(m)
+            gc = np.empty(m)
+            gs = np.empty(m)
+            sx = S[0]
+            sy0 = S[1]
+            sc0 = S[3]
+            ss0 = S[4]
+            for j in range(m):
+                q = ac[j]
+                gx[j] = sx[q]
+                gy[j] = sy0[q]
+                gc[j] = sc0[q]
+                gs[j] = ss0[q]
+            for j in range(m):
+                speed = vmax * uni[j]
+                px[j] = gx[j] + speed * gc[j] * dt
+                py[j] = gy[j] + speed * gs[j] * dt
+        else:
+            for j in range(m):
+                speed = vmax * uni[j]
+                px[j] = px[j] + speed * pc[j] * dt
+                py[j] = py[j] + speed * ps[j] * dt
         for j in range(m):
-            speed = vmax * uni[j]
-            px[j] = px[j] + speed * pc[j] * dt
-            py[j] = py[j] + speed * ps[j] * dt
             a = yaw_c + sigma_yaw * nrm[j]
             yaw = a - TWO_PI * np.floor((a + PI) * INV_TWO_PI)
             pt[j] = yaw
@@ -629,15 +661,16 @@ def _bucket_search(gc, tab, n, u):
     return k
 
 
-def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
+def _resample(lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
     """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
-    multinomial draw from the output chunk's stream), survivors gathered into ``Q``.
+    multinomial draw from the output chunk's stream) into ``anc``; the next motion step
+    gathers the survivors (:func:`_predict_weigh`).
 
     The global cumulative weight is ``(offs[c] + fac[c] lc[k]) / total`` for ``k`` in chunk
     ``c``: the ordered schemes walk it with the chunk's two factors kept at hand, so the
     cumulative weights are never written out (one parallel region per pass, not two).
     """
-    n = P.shape[1]
+    n = lc.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         lo = c * CHUNK
@@ -668,7 +701,6 @@ def _resample(P, Q, lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
                         f = fac[kc]
                         kend = min(n, kend + CHUNK)
                 anc[j] = k
-        _gather_chunk(P, Q, anc, lo, hi)
 
 
 @nb.njit(inline="always", fastmath=_FM, error_model="numpy")
@@ -748,15 +780,23 @@ def _episode(
     fac = np.empty(n_chunks)
     wsub = np.empty(n if extractor == SUBTRACTIVE else 0)
     k = k0
+    pending = False  # anc holds survivors not yet gathered (the next motion step does it)
     while k < k1:
         rows = row_data[row_start[k] : row_start[k + 1]]
         has_rows = rows.shape[0] > 0
-        refx = P[0, 0]
-        refy = P[1, 0]
+        a0 = anc[0] if pending else 0
+        refx = P[0, a0]
+        refy = P[1, a0]
         yref = controls[k]
+        if pending:
+            P, Q = Q, P  # the moved survivors go to the spare buffer, read from the old one
+        S = Q if pending else P
         if parallel:
             _predict_weigh_p(
                 P,
+                S,
+                anc,
+                pending,
                 lw,
                 uniform_lw,
                 lw_off,
@@ -779,6 +819,9 @@ def _episode(
         else:
             _predict_weigh_s(
                 P,
+                S,
+                anc,
+                pending,
                 lw,
                 uniform_lw,
                 lw_off,
@@ -798,6 +841,7 @@ def _episode(
                 sums,
                 argmax,
             )
+        pending = False
         m_all = -np.inf
         for c in range(n_chunks):
             if sums[c, 0] > m_all:
@@ -894,20 +938,16 @@ def _episode(
                         st = streams[n_chunks]
                         for j in range(rest):
                             anc[det.shape[0] + j] = _bucket_search(rc, tab, n, _next(st))
-                    if parallel:
-                        _gather_p(P, Q, anc)
-                    else:
-                        _gather_s(P, Q, anc)
                 else:
                     u0 = _next(streams[n_chunks]) if resampler == SYSTEMATIC else 0.0
                     if resampler == MULTINOMIAL:
                         _global_cumulative(lc, offs, fac, inv, n)
                         _bucket_table(lc, n, tab)
                     if parallel:
-                        _resample_p(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
+                        _resample_p(lc, offs, fac, inv, resampler, u0, streams, anc, tab)
                     else:
-                        _resample_s(P, Q, lc, offs, fac, inv, resampler, u0, streams, anc, tab)
-                P, Q = Q, P
+                        _resample_s(lc, offs, fac, inv, resampler, u0, streams, anc, tab)
+                pending = True
                 uniform_lw = True
                 lw_off = 0.0
                 flags |= 1
@@ -915,6 +955,12 @@ def _episode(
         k += 1
         if (flags & 4) and stop_on_degenerate:
             break
+    if pending:  # the caller sees the resampled particles
+        if parallel:
+            _gather_p(P, Q, anc)
+        else:
+            _gather_s(P, Q, anc)
+        P, Q = Q, P
     return k, P, Q, lw, cand, uniform_lw, lw_off
 
 
