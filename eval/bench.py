@@ -476,6 +476,15 @@ def estimator_table(sc: Scenario) -> list[tuple[str, float]]:
 # -- the benchmark ------------------------------------------------------------------------------
 
 
+def _busy(seconds: float) -> None:
+    """Keep a core busy for ``seconds``: after the pause, the CPU (or the hypervisor's vCPU)
+    is back at full speed before a timed run starts (a 30 ms run right after a 0.3 s sleep
+    measured up to 1.7x slower)."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
 def fmt_rate(r: float) -> str:
     return f"{r / 1e6:.2f} M/s" if np.isfinite(r) else "-"
 
@@ -491,7 +500,8 @@ def bench(
 ) -> list[dict[str, Any]]:
     """The interleaved runs; ``pause`` seconds of idling before each timed run let other
     implementations' helper threads (OpenBLAS spins for a while after each call) go to sleep
-    before the next run, whose threads would otherwise share the cores with them."""
+    before the next run, whose threads would otherwise share the cores with them; 50 ms of
+    busy work then brings the core back to full speed."""
     sc = seed_scenario()
     T = sc.n_steps
     skipped = {name: why for name in impls if (why := available(name)) is not None}
@@ -523,7 +533,9 @@ def bench(
         for n in sizes:
             for name in run_impls:
                 k = steps[name, n]
-                time.sleep(pause)
+                if pause > 0:
+                    time.sleep(pause)
+                    _busy(0.05)
                 means, sec = RUNNERS[name](sc, n, rep, k)
                 rates[name, n].append(n * k / sec)
                 secs[name, n].append(sec)
