@@ -149,14 +149,16 @@ def ate(means: np.ndarray, truth: np.ndarray) -> float:
 Runner = Callable[[Scenario, int, int, int], tuple[np.ndarray, float]]
 
 
-def _ours(compiled: bool) -> Runner:
+def _ours(compiled: bool, extractor: extraction.Extractor = extraction.mean) -> Runner:
+    """This project's PF on the scenario (systematic resampling, ``extractor``)."""
+
     def run(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
         pf = ParticleFilter(
             motion=sc.motion,
             measurement=sc.measurement,
             num_particles=n,
             resampler=resampling.systematic,
-            extractor=extraction.mean,
+            extractor=extractor,
             compiled=compiled,
         )
         ep = sc.episode
@@ -308,25 +310,7 @@ def jit_warmup(sc: Scenario) -> float:
     """Seconds to compile (cold) or load from the cache (warm) the compiled kernels."""
     t0 = time.perf_counter()
     for extractor in (extraction.mean, extraction.max_weight, extraction.subtractive):
-        pf = ParticleFilter(
-            motion=sc.motion,
-            measurement=sc.measurement,
-            num_particles=64,
-            resampler=resampling.systematic,
-            extractor=extractor,
-            compiled=True,
-        )
-        ep = sc.episode
-        run_filter(
-            pf,
-            t=ep.t[:3],
-            dt=ep.dt[:3],
-            controls=ep.controls[:3],
-            measurements=ep.measurements[:3],
-            prior=sc.prior,
-            rng=np.random.default_rng(0),
-            snapshot_every=0,
-        )
+        _ours(True, extractor)(sc, 64, 0, 3)
     return time.perf_counter() - t0
 
 
@@ -408,7 +392,6 @@ def subtractive_runs(sc: Scenario, repeats: int, n: int = 1000) -> dict[str, lis
     interleaved loop, with the weighted mean and with max-weight
     (``{"subtractive": [...], "mean": [...], "max_weight": [...]}``), and the ATE of each
     subtractive run (``"ate"``)."""
-    ep = sc.episode
     out: dict[str, list[float]] = {"subtractive": [], "mean": [], "max_weight": [], "ate": []}
     extractors = (
         ("subtractive", extraction.subtractive),
@@ -417,27 +400,10 @@ def subtractive_runs(sc: Scenario, repeats: int, n: int = 1000) -> dict[str, lis
     )
     for rep in range(repeats):
         for name, extractor in extractors:
-            pf = ParticleFilter(
-                motion=sc.motion,
-                measurement=sc.measurement,
-                num_particles=n,
-                resampler=resampling.systematic,
-                extractor=extractor,
-                compiled=True,
-            )
-            fr = run_filter(
-                pf,
-                t=ep.t,
-                dt=ep.dt,
-                controls=ep.controls,
-                measurements=ep.measurements,
-                prior=sc.prior,
-                rng=np.random.default_rng(rep),
-                snapshot_every=0,
-            )
-            out[name].append(fr.runtime_s)
+            means, sec = _ours(True, extractor)(sc, n, rep, sc.n_steps)
+            out[name].append(sec)
             if name == "subtractive":
-                out["ate"].append(ate(fr.means, sc.truth))
+                out["ate"].append(ate(means, sc.truth))
     return out
 
 
