@@ -60,7 +60,7 @@ import numpy as np
 from numba import prange
 
 from estimators import _subtractive
-from estimators._vmath import vexp, vsincos
+from estimators._vmath import KERNEL_FASTMATH, vexp, vsincos
 
 #: Particles per chunk (one random stream each). Fixed: results never depend on threads.
 CHUNK = 2048
@@ -85,8 +85,7 @@ RESAMPLER_CODES = {
 MAX_WEIGHT, MEAN, SUBTRACTIVE = 0, 1, 2
 EXTRACTOR_CODES = {"max_weight": MAX_WEIGHT, "mean": MEAN, "subtractive": SUBTRACTIVE}
 
-# No nnan/ninf: the degenerate-weights branch relies on -inf and NaN.
-_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
+_FM = KERNEL_FASTMATH
 _U17 = np.uint64(17)
 _U45 = np.uint64(45)
 _U19 = np.uint64(19)

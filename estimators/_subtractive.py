@@ -48,18 +48,21 @@ not notice edits to this file: after changing it, delete ``estimators/__pycache_
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numba as nb
 import numpy as np
-from llvmlite import ir
-from numba.core import types
-from numba.core.extending import intrinsic
 
-from estimators._vmath import _i64_as_f64, vexp
+from estimators._vmath import (
+    _LN2_HI,
+    _LN2_LO,
+    _LOG2E,
+    KERNEL_FASTMATH,
+    _f64_as_i64,
+    _i64_as_f64,
+    vexp,
+)
 
-#: As in :mod:`estimators._kernels` (no nnan/ninf).
-_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
+_FM = KERNEL_FASTMATH
 
 #: As :data:`estimators.extraction.MAX_GRID` (the tests check they agree).
 MAX_GRID = 128
@@ -68,9 +71,6 @@ CLIP = -700.0
 #: Bound on the relative error of :func:`_exp_screen` on ``[-700, 0]`` (measured: 7e-9; the
 #: Taylor remainder ``(ln2/2)^8 / 8! * e^(ln2/2)`` is 7.5e-9).
 SCREEN_REL = 1e-8
-_LOG2E = 1.4426950408889634
-_LN2_HI = 6.93147180369123816490e-01  # fdlibm's split of ln 2, as in estimators._vmath
-_LN2_LO = 1.90821492927058770002e-10
 #: 1.5 * 2**52 + 1023: ``x + _SHIFT`` rounds ``x`` to an integer ``k`` held, plus the exponent
 #: bias, in the low mantissa bits (|k| < 2**51), so ``bits << 52`` is the double ``2**k``.
 _SHIFT = 6755399441055744.0 + 1023.0
@@ -85,19 +85,6 @@ _T7 = 1.0 / 5040.0
 
 def _jit(fn):
     return nb.njit(cache=True, fastmath=_FM, error_model="numpy")(fn)
-
-
-def _bitcast_f64_i64(typingctx, x):
-    """Reinterpret the bits of a float64 as an int64 (an LLVM ``bitcast``)."""
-    sig = types.int64(types.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.IntType(64))
-
-    return sig, codegen
-
-
-_f64_as_i64: Any = intrinsic(_bitcast_f64_i64)
 
 
 @_jit
@@ -270,26 +257,6 @@ def candidate_rows(x, y, w, radius, candidates):
     return top_rows(grid_ranking(x, y, w, radius), candidates)
 
 
-@_jit
-def potentials(x, y, w, radius, rows):
-    """Exact potentials of the particles ``rows`` (the -700 clip of the numpy path)."""
-    n = x.shape[0]
-    alpha = 4.0 / (radius * radius)
-    out = np.empty(rows.shape[0])
-    for c in range(rows.shape[0]):
-        xi = x[rows[c]]
-        yi = y[rows[c]]
-        acc = 0.0
-        for j in range(n):
-            dx = xi - x[j]
-            dy = yi - y[j]
-            e = -alpha * (dx * dx + dy * dy)
-            e = e if e > CLIP else CLIP
-            acc += w[j] * vexp(e)
-        out[c] = acc
-    return out
-
-
 @nb.njit(cache=True, fastmath={"contract"}, error_model="numpy")
 def _exp_screen(x):
     """``exp(x)`` for ``x`` in ``[-700, 0]`` within :data:`SCREEN_REL` (degree-7 Taylor
@@ -309,9 +276,10 @@ def _exp_screen(x):
 
 
 @_jit
-def screened_potentials(x, y, w, radius, rows):
-    """The potentials of ``rows`` with :func:`_exp_screen`: within a relative
-    ``SCREEN_REL + 2 N 2^-53`` of :func:`potentials`."""
+def _pair_potentials(x, y, w, radius, rows, exact):
+    """``sum_j w_j exp(max(-alpha |p_i - p_j|^2, -700))`` for ``i`` in ``rows``, the
+    exponential :func:`~estimators._vmath.vexp` if ``exact`` else :func:`_exp_screen` (the
+    choice is loop-invariant: LLVM hoists it out of the vectorised inner loop)."""
     n = x.shape[0]
     alpha = 4.0 / (radius * radius)
     out = np.empty(rows.shape[0])
@@ -324,9 +292,22 @@ def screened_potentials(x, y, w, radius, rows):
             dy = yi - y[j]
             e = -alpha * (dx * dx + dy * dy)
             e = e if e > CLIP else CLIP
-            acc += w[j] * _exp_screen(e)
+            acc += w[j] * (vexp(e) if exact else _exp_screen(e))
         out[c] = acc
     return out
+
+
+@_jit
+def potentials(x, y, w, radius, rows):
+    """Exact potentials of the particles ``rows`` (the -700 clip of the numpy path)."""
+    return _pair_potentials(x, y, w, radius, rows, True)
+
+
+@_jit
+def screened_potentials(x, y, w, radius, rows):
+    """The potentials of ``rows`` with :func:`_exp_screen`: within a relative
+    ``SCREEN_REL + 2 N 2^-53`` of :func:`potentials`."""
+    return _pair_potentials(x, y, w, radius, rows, False)
 
 
 @_jit

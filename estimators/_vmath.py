@@ -39,7 +39,22 @@ def _bitcast_i64_f64(typingctx, i):
     return sig, codegen
 
 
+def _bitcast_f64_i64(typingctx, x):
+    """Reinterpret the bits of a float64 as an int64 (an LLVM ``bitcast``)."""
+    sig = types.int64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
 _i64_as_f64: Any = intrinsic(_bitcast_i64_f64)
+_f64_as_i64: Any = intrinsic(_bitcast_f64_i64)
+
+#: The compiled kernels' fastmath flags (``estimators._kernels``, ``estimators._subtractive``):
+#: no nnan/ninf, since the degenerate-weights branch relies on -inf and NaN.
+KERNEL_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 #: Fused multiply-add only: no reassociation, which would undo the Cody-Waite splits and the
 #: compensated cosine. LLVM keeps these flags per instruction when it inlines the functions

@@ -10,9 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from estimators._vmath import KERNEL_FASTMATH as _FM
 from estimators._vmath import vexp, vsincos
-
-_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
 # Loops compiled with the kernels' own fastmath flags: the functions must stay accurate when
