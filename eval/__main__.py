@@ -21,10 +21,11 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from eval import paths
 from models.errors import EstimationError
 
 
-@hydra.main(config_path="../configs", config_name="config", version_base="1.3")
+@hydra.main(config_path=str(paths.config_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float | None:
     from eval.runner import format_summary, run
 
@@ -67,7 +68,9 @@ def main(cfg: DictConfig) -> float | None:
 if __name__ == "__main__":
     from eval.overrides import cli_guard
 
-    cli_guard(sys.argv[1:])  # unknown group options and keys: one line, exit 2 (not Hydra's 1)
+    args = sys.argv[1:]
+    cli_guard(args)  # unknown options, keys, bad types: one line, exit 2 (not Hydra's 1)
+    sys.argv[1:] = args
     try:
         main()
     except KeyboardInterrupt:  # Ctrl-C outside the run itself (start-up, composition)

@@ -28,6 +28,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from eval import paths
 from models.errors import EstimationError
 
 OUR_KEYS = (
@@ -69,7 +70,7 @@ def _truthy(value: Any) -> bool | None:
     raise GradingError(f"visible_only must be true, false or null, got {value!r}")
 
 
-@hydra.main(config_path="../configs", config_name="grade", version_base="1.3")
+@hydra.main(config_path=str(paths.config_dir()), config_name="grade", version_base="1.3")
 def grade_job(cfg: DictConfig) -> float:
     """One Hydra job: grade one submission (``submission=``) or student ``student_index``."""
     from eval.grading.grader import find_submission, find_submissions, grade_submission

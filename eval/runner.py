@@ -15,7 +15,7 @@ import pandas as pd
 
 from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
-from eval import interrupt, metrics, wiring
+from eval import interrupt, metrics, parts, wiring
 from eval.results import RunResult, save_run
 
 #: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
@@ -72,8 +72,8 @@ def summarize(
         else np.full(fr.n_steps, np.nan)
     )
     finite_nees = nees[np.isfinite(nees)]
-    est_name = cfg["estimator"]["name"]
-    is_pf = est_name in wiring.PARTICLE_ESTIMATORS
+    est_name = parts.label(cfg["estimator"])
+    is_pf = wiring.uses_particles(cfg["estimator"])
     ll = fr.log_likelihood[np.isfinite(fr.log_likelihood)]
     n_rows = int(
         sum(
@@ -87,11 +87,11 @@ def summarize(
         "dataset": episode.name,
         "dataset_source": episode.source,
         "particles": cfg["particles"] if is_pf else None,
-        "resampler": cfg["resampler"]["name"] if is_pf else None,
-        "extractor": cfg["extractor"]["name"] if is_pf else None,
-        "motion": cfg["motion"]["name"],
-        "measurement": cfg["measurement"]["name"],
-        "start": cfg["start"]["kind"],
+        "resampler": parts.label(cfg["resampler"]) if is_pf else None,
+        "extractor": parts.label(cfg["extractor"]) if is_pf else None,
+        "motion": parts.label(cfg["motion"]),
+        "measurement": parts.label(cfg["measurement"]),
+        "start": parts.label(cfg["start"]),
         "seed": cfg["seed"],
         "path_rmse": metrics.rmse(path_err) if expected is not None else None,
         "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,

@@ -1,39 +1,32 @@
-"""From a config to objects: the only place that turns names into datasets, models, estimators.
+"""From a config to objects: every part is built from its config node's ``_target_``.
 
 Recommended import: ``from eval import wiring``.
 
-Every config group has a registry here: ``DATASETS``, ``MOTIONS``, ``MEASUREMENTS``,
-``ESTIMATORS``; resamplers and extractors are resolved through their own registries in
-:mod:`estimators`. A builder takes the group's parameters as a plain dict (and the episode where
-a model needs data-derived values, like eq. (2)'s mean speed) and returns a typed object. Unknown
-names and unknown keys raise :class:`ConfigError` listing what is valid, before any work starts.
+:func:`build_dataset`, :func:`build_estimator` and :func:`build_prior` turn the nodes of a
+resolved config into typed objects through :func:`eval.parts.build` (Hydra's ``instantiate``
+on the node's ``_target_``, completed with what only the run knows: the episode's values, the
+models already built). There is no registry to edit: a config group option *is* the part's
+registration, so the lists below (:data:`ESTIMATORS`, :data:`MOTIONS`, ...) are read from the
+config groups, and what a part is for (its sensor suite, whether it takes particles) is asked
+of the part itself. Unknown keys, wrong types and bad values raise one-line
+:class:`ConfigError`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Callable, Mapping
 from typing import Any
 
-import numpy as np
-
-from datasets import DEFAULT_DATASET
-from datasets.csv_format import load_csv
-from datasets.simulate import SimConfig, simulate_episode
 from datasets.types import Episode
-from estimators import extraction, resampling
+from estimators import extraction
 from estimators.base import Estimator, Prior
-from estimators.particle_filter import ParticleFilter
-from estimators.recovery import Recovery, Region
+from estimators.recovery import Recovery
+from eval import builtin, parts
+from eval.parts import ConfigError
 from models.base import MeasurementModel, MotionModel
-from models.errors import EstimationError
-from models.measurement import LidarFrameMeasurement, SeedPylonMeasurement
-from models.motion import ImuAccelMotion, SeedMotion, SpeedStateMotion, seed_mean_speed
-from models.robust import RobustMeasurement
+from models.motion import seed_mean_speed
 
 #: Particle counts above this need more memory than a laptop has for the state arrays.
 MAX_PARTICLES = 50_000_000
@@ -45,26 +38,6 @@ STATE_COPIES = 6
 VECTOR_COPIES = 8
 #: Refuse a run whose estimate exceeds this fraction of the available memory.
 MEMORY_FRACTION = 0.8
-
-
-class ConfigError(EstimationError):
-    """A config value or name is invalid (exit code 2)."""
-
-
-def construct(cls: type, params: dict[str, Any], section: str, **derived: Any) -> Any:
-    """``cls(**params, **derived)`` with a clear error for unknown keys and bad values."""
-    fields = {f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
-    unknown = sorted(set(params) - fields)
-    if unknown:
-        raise ConfigError(
-            f"{section}: unknown key(s) {unknown}; valid: {sorted(fields - set(derived))}"
-        )
-    try:
-        return cls(**{**params, **derived})
-    except EstimationError as exc:
-        raise ConfigError(f"{section}: {exc}") from None
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{section}: {exc}") from None
 
 
 def available_memory_bytes() -> int | None:
@@ -108,267 +81,229 @@ def check_particle_memory(n: int, d: int, n_snapshots: int = 0) -> None:
         )
 
 
-def _pop_name(params: dict[str, Any], section: str) -> tuple[str, dict[str, Any]]:
-    p = dict(params)
-    name = p.pop("name", None)
-    if not isinstance(name, str):
-        raise ConfigError(f"{section}: missing 'name'")
-    return name, p
+def _targets(group: str) -> dict[str, Callable[..., Any]]:
+    """``{option: target}`` of a config group (imported on use)."""
+    out: dict[str, Callable[..., Any]] = {}
+    for option, node in parts.group_options(group).items():
+        target = node.get("_target_")
+        if target is not None:
+            try:
+                out[option] = parts.resolve(target, group)
+            except ConfigError:
+                continue
+    return out
 
 
-def _choose(registry: dict[str, Any], name: str, section: str) -> Any:
-    if name not in registry:
-        raise ConfigError(f"unknown {section} {name!r}; valid: {', '.join(sorted(registry))}")
-    return registry[name]
+class _Lazy(Mapping[str, Any]):
+    """A read-only view of a config group's targets, read on first use."""
+
+    def __init__(self, group: str) -> None:
+        self._group = group
+        self._data: dict[str, Any] | None = None
+
+    def _get(self) -> dict[str, Any]:
+        if self._data is None:
+            self._data = _targets(self._group)
+        return self._data
+
+    def __getitem__(self, key: str) -> Any:
+        return self._get()[key]
+
+    def __iter__(self) -> Any:
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
 
 
-# -- datasets ---------------------------------------------------------------------------------
+#: The options of each config group and the part each one builds (read from ``configs/``).
+DATASETS: Mapping[str, Callable[..., Any]] = _Lazy("dataset")
+MOTIONS: Mapping[str, Callable[..., Any]] = _Lazy("motion")
+MEASUREMENTS: Mapping[str, Callable[..., Any]] = _Lazy("measurement")
+ESTIMATORS: Mapping[str, Callable[..., Any]] = _Lazy("estimator")
 
 
-def _dataset_csv(params: dict[str, Any]) -> Episode:
-    unknown = sorted(set(params) - {"path", "max_gap"})
-    if unknown:
-        raise ConfigError(f"dataset: unknown key(s) {unknown}; valid: ['max_gap', 'path']")
-    path = params.get("path")
-    max_gap = params.get("max_gap")
-    if max_gap is not None and (
-        not isinstance(max_gap, int | float) or isinstance(max_gap, bool) or not max_gap > 0
-    ):
-        raise ConfigError(
-            f"dataset.max_gap must be a number of seconds > 0 or null, got {max_gap!r}"
-        )
-    return load_csv(Path(path) if path else DEFAULT_DATASET, max_gap=max_gap)
+def model_kinds() -> dict[str, str]:
+    """``{option: sensor suite}`` of the motion and measurement options whose model declares
+    the ``Episode.kind`` it is written for (its ``episode_kind``)."""
+    out: dict[str, str] = {}
+    for registry in (MOTIONS, MEASUREMENTS):
+        for name, target in registry.items():
+            kind = parts.part_kind(target)
+            if kind is not None:
+                out[name] = kind
+    return out
 
 
-def _dataset_sim(params: dict[str, Any]) -> Episode:
-    p = dict(params)
-    seed = p.pop("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ConfigError(f"dataset.seed must be an integer, got {seed!r}")
-    for key in ("accel_sigma", "kidnap_offset", "lidar_outlier_range"):
-        if key in p and p[key] is not None:
-            p[key] = tuple(p[key])
-    return simulate_episode(construct(SimConfig, p, "dataset (sim)"), seed=seed)
+def uses_particles(node: Mapping[str, Any] | None) -> bool:
+    """Whether the estimator of ``node`` takes a particle count (``num_particles``)."""
+    if not isinstance(node, Mapping):
+        return False
+    try:
+        fn, _ = parts.prepare("estimator", node)
+    except ConfigError:
+        return False
+    if fn is None:
+        return False
+    accepted, _ = parts.signature_params(fn)
+    return "num_particles" in accepted or bool(getattr(fn, "uses_particles", False))
 
 
-def _dataset_e205(params: dict[str, Any]) -> Episode:
-    from datasets.e205 import load_e205
-
-    allowed = {"path", "time_base", "fixed_dt", "nominal_dt", "gps_lag"}
-    unknown = sorted(set(params) - allowed)
-    if unknown:
-        raise ConfigError(f"dataset (e205): unknown key(s) {unknown}; valid: {sorted(allowed)}")
-    path = params.get("path")
-    if not path:
-        raise ConfigError("dataset (e205): set dataset.path=FILE (a raw *_filtered.csv lab log)")
-    opts = {k: params[k] for k in sorted(allowed - {"path"}) if k in params}
-    return load_e205(Path(path), **opts)
+def is_particle_estimator(name: str) -> bool:
+    """Whether the estimator option ``name`` takes particles (see :func:`uses_particles`)."""
+    return uses_particles({"name": name})
 
 
-def _dataset_mrclam(params: dict[str, Any]) -> Episode:
-    from datasets.mrclam import MrclamOptions, load_mrclam
-
-    p = dict(params)
-    root = p.pop("root", None)
-    if not root:
-        raise ConfigError("dataset (mrclam): set dataset.root=DIR (the MRCLAM_Dataset6 folder)")
-    robot = p.pop("robot", 1)
-    opts = construct(MrclamOptions, p, "dataset (mrclam)")
-    return load_mrclam(Path(root), robot=robot, options=opts)
+def __getattr__(name: str) -> Any:
+    if name == "MODEL_KINDS":
+        return model_kinds()
+    if name == "PARTICLE_ESTIMATORS":
+        return frozenset(n for n in ESTIMATORS if is_particle_estimator(n))
+    raise AttributeError(f"module 'eval.wiring' has no attribute {name!r}")
 
 
-#: Dataset adapters: ``name -> builder(params) -> Episode`` (``params``: the ``dataset`` group
-#: without ``name``). To add a dataset, register a function here and add configs/dataset/NAME.yaml.
-DATASETS: dict[str, Callable[[dict[str, Any]], Episode]] = {
-    "csv": _dataset_csv,
-    "sim": _dataset_sim,
-    "e205": _dataset_e205,
-    "mrclam": _dataset_mrclam,
-}
-
-
-def build_dataset(params: dict[str, Any]) -> Episode:
-    name, p = _pop_name(params, "dataset")
-    return _choose(DATASETS, name, "dataset")(p)
-
-
-# -- models -----------------------------------------------------------------------------------
-
-
-def _motion_seed(params: dict[str, Any], episode: Episode) -> MotionModel:
-    p = dict(params)
-    if p.get("mean_speed") is None:
-        if not episode.scenario.has_expected_path:
-            raise ConfigError(
-                "motion (seed): eq. (2) needs an expected path; set motion.mean_speed "
-                "or use a motion model for this dataset (e.g. motion=unicycle)"
-            )
-        p["mean_speed"] = seed_mean_speed(
-            episode.scenario.path_length, episode.n_steps, episode.nominal_dt
-        )
-    return construct(SeedMotion, p, "motion (seed)")
-
-
-def _motion_speed_state(params: dict[str, Any], episode: Episode) -> MotionModel:
-    return construct(SpeedStateMotion, dict(params), "motion (speed_state)")
-
-
-def _motion_imu_accel(params: dict[str, Any], episode: Episode) -> MotionModel:
-    p = dict(params)
-    if p.get("accel_var") is not None:
-        if not isinstance(p["accel_var"], list | tuple) or len(p["accel_var"]) != 2:
-            raise ConfigError(
-                f"motion (imu_accel): accel_var must be [var_x, var_y], got {p['accel_var']!r}"
-            )
-        p["accel_var"] = number_list(p["accel_var"], 2, "motion.accel_var", "[var_x, var_y]")
-    return construct(ImuAccelMotion, p, "motion (imu_accel)")
-
-
-def _landmark_params(params: dict[str, Any], episode: Episode) -> dict[str, Any]:
-    p = dict(params)
-    if p.get("landmark") is None:
-        p["landmark"] = tuple(float(v) for v in episode.scenario.landmarks[0])
-    else:
-        p["landmark"] = number_list(p["landmark"], 2, "measurement.landmark", "[x, y] (m)")
-    return p
-
-
-def _motion_unicycle(params: dict[str, Any], episode: Episode) -> MotionModel:
-    from models.odometry import UnicycleOdometry
-
-    return construct(UnicycleOdometry, dict(params), "motion (unicycle)")
-
-
-def _measurement_range_bearing(
-    params: dict[str, Any], episode: Episode, motion: MotionModel
-) -> MeasurementModel:
-    from models.range_bearing import RangeBearingMeasurement
-
-    p = dict(params)
-    if p.get("landmarks") is None:
-        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in episode.scenario.landmarks)
-    else:
-        p["landmarks"] = tuple(tuple(float(v) for v in lm) for lm in p["landmarks"])
-    return construct(
-        RangeBearingMeasurement,
-        p,
-        "measurement (range_bearing)",
-        state_space=motion.state_space,
-    )
-
-
-def _measurement_seed(
-    params: dict[str, Any], episode: Episode, motion: MotionModel
-) -> MeasurementModel:
-    return construct(
-        SeedPylonMeasurement,
-        _landmark_params(params, episode),
-        "measurement (seed)",
-        state_space=motion.state_space,
-    )
-
-
-def _measurement_lidar_frame(
-    params: dict[str, Any], episode: Episode, motion: MotionModel
-) -> MeasurementModel:
-    return construct(
-        LidarFrameMeasurement,
-        _landmark_params(params, episode),
-        "measurement (lidar_frame)",
-        state_space=motion.state_space,
-    )
-
-
-MOTIONS: dict[str, Callable[[dict[str, Any], Episode], MotionModel]] = {
-    "seed": _motion_seed,
-    "speed_state": _motion_speed_state,
-    "imu_accel": _motion_imu_accel,
-    "unicycle": _motion_unicycle,
-}
-MEASUREMENTS: dict[str, Callable[[dict[str, Any], Episode, MotionModel], MeasurementModel]] = {
-    "seed": _measurement_seed,
-    "lidar_frame": _measurement_lidar_frame,
-    "range_bearing": _measurement_range_bearing,
-}
-
-#: The sensor suite (``Episode.kind``) each model is written for. A dataset adapter sets its
-#: episode's kind; a model is only built on an episode of its kind (a clear error otherwise).
-MODEL_KINDS: dict[str, str] = {
-    "seed": "pylon",
-    "speed_state": "pylon",
-    "imu_accel": "pylon",
-    "lidar_frame": "pylon",
-    "unicycle": "odometry_range_bearing",
-    "range_bearing": "odometry_range_bearing",
-}
-
-
-def _check_kind(group: str, name: str, episode: Episode) -> None:
-    kind = MODEL_KINDS.get(name)
+def _check_kind(group: str, node: Mapping[str, Any], episode: Episode) -> None:
+    fn, _ = parts.prepare(group, node)
+    kind = parts.part_kind(fn)
     if kind is not None and kind != episode.kind:
-        fits = sorted(n for n, k in MODEL_KINDS.items() if k == episode.kind)
+        kinds = model_kinds()
+        registry = MOTIONS if group == "motion" else MEASUREMENTS
+        fits = sorted(n for n in registry if kinds.get(n) == episode.kind)
         raise ConfigError(
-            f"{group}={name} is for '{kind}' data, but dataset {episode.name!r} is "
+            f"{group}={parts.label(node)} is for '{kind}' data, but dataset {episode.name!r} is "
             f"'{episode.kind}'; models for it: {', '.join(fits) or 'none registered'}"
         )
 
 
-# -- robust likelihoods and recovery ----------------------------------------------------------
-
-#: ``likelihood`` group: ``gaussian`` keeps the measurement model's own likelihood; the others
-#: wrap it in :class:`~models.robust.RobustMeasurement` of that kind.
-LIKELIHOODS = ("gaussian", "mixture", "student_t")
-#: ``recovery`` group (:mod:`estimators.recovery`): ``none`` drops a degenerate update;
-#: ``respread`` re-spreads the particles when every weight vanishes; ``augmented`` adds
-#: augmented-MCL injection of random particles when the likelihood drops (kidnapping).
-RECOVERIES: dict[str, dict[str, Any]] = {
-    "none": {},
-    "respread": {"on_degenerate": "respread", "inject": False},
-    "augmented": {"on_degenerate": "respread", "uniform_fraction": 1.0, "inject": True},
-}
+# -- building -------------------------------------------------------------------------------
 
 
-def build_likelihood(params: dict[str, Any] | None, measurement: MeasurementModel) -> Any:
-    """The measurement model with the configured likelihood (``None``: unchanged)."""
-    if params is None:
-        return measurement
-    name, p = _pop_name(params, "likelihood")
-    _choose(dict.fromkeys(LIKELIHOODS), name, "likelihood")
-    if name == "gaussian":
-        if p:
-            raise ConfigError(f"likelihood (gaussian): unknown key(s) {sorted(p)}; valid: []")
-        return measurement
-    fields = {"mixture": {"outlier_prob", "outlier_radius"}, "student_t": {"dof"}}[name]
-    unknown = sorted(set(p) - fields)
-    if unknown:
-        raise ConfigError(f"likelihood ({name}): unknown key(s) {unknown}; valid: {sorted(fields)}")
-    return construct(RobustMeasurement, p, f"likelihood ({name})", base=measurement, kind=name)
+def build_dataset(params: Mapping[str, Any]) -> Episode:
+    """The episode of the ``dataset`` node."""
+    episode = parts.build("dataset", params)
+    if not isinstance(episode, Episode):
+        raise ConfigError(
+            f"dataset._target_ must return a datasets.types.Episode, got {type(episode).__name__}"
+        )
+    return episode
 
 
-def build_recovery(params: dict[str, Any] | None, region_points: Any) -> Recovery | None:
+def _mean_speed(episode: Episode) -> Callable[[], float]:
+    def value() -> float:
+        if not episode.scenario.has_expected_path:
+            raise ConfigError(
+                "motion: eq. (2) needs an expected path; set motion.mean_speed "
+                "or use a motion model for this dataset (e.g. motion=unicycle)"
+            )
+        return seed_mean_speed(episode.scenario.path_length, episode.n_steps, episode.nominal_dt)
+
+    return value
+
+
+def build_motion(params: Mapping[str, Any], episode: Episode) -> MotionModel:
+    """The motion model; ``mean_speed`` (eq. 2) from the dataset when the config leaves it null."""
+    _check_kind("motion", params, episode)
+    model: MotionModel = parts.build(
+        "motion", params, {"mean_speed": _mean_speed(episode), "episode": lambda: episode}
+    )
+    return model
+
+
+def build_measurement(
+    params: Mapping[str, Any], episode: Episode, motion: MotionModel
+) -> MeasurementModel:
+    """The measurement model on the motion model's state space; ``landmark``/``landmarks``
+    from the dataset when the config leaves them null."""
+    _check_kind("measurement", params, episode)
+    landmarks = episode.scenario.landmarks
+    model: MeasurementModel = parts.build(
+        "measurement",
+        params,
+        {
+            "state_space": lambda: motion.state_space,
+            "landmark": lambda: tuple(float(v) for v in landmarks[0]),
+            "landmarks": lambda: tuple(tuple(float(v) for v in lm) for lm in landmarks),
+            "episode": lambda: episode,
+        },
+    )
+    return model
+
+
+def build_likelihood(params: Mapping[str, Any] | None, measurement: MeasurementModel) -> Any:
+    """The measurement model wrapped in the configured likelihood (``_target_: null``:
+    unchanged)."""
+    wrapped = parts.build("likelihood", params, {"base": lambda: measurement})
+    return measurement if wrapped is None else wrapped
+
+
+def build_recovery(params: Mapping[str, Any] | None, region_points: Any) -> Recovery | None:
     """The configured recovery strategy over the bounding box of ``region_points`` plus
-    ``margin`` (``None`` params or ``recovery=none``: no strategy)."""
-    if params is None:
-        return None
-    name, p = _pop_name(params, "recovery")
-    fixed = _choose(RECOVERIES, name, "recovery")
-    if name == "none":
-        if p:
-            raise ConfigError(f"recovery (none): unknown key(s) {sorted(p)}; valid: []")
-        return None
-    margin = p.pop("margin", 1.0)
-    if not _is_number(margin) or margin < 0:
-        raise ConfigError(f"recovery.margin must be a number >= 0 (m), got {margin!r}")
-    fixed_keys = sorted(set(p) & set(fixed))
-    if fixed_keys:
-        raise ConfigError(f"recovery ({name}): {fixed_keys} fixed by the option; choose another")
-    if "spread" in p:
-        spread = p["spread"]
-        if not isinstance(spread, list | tuple) or not all(_is_number(v) for v in spread):
-            raise ConfigError(f"recovery.spread must be [sx, sy, syaw] (m, m, rad), got {spread!r}")
-        p["spread"] = tuple(spread)
-    region = Region.around(region_points, float(margin))
-    return construct(Recovery, {**p, **fixed}, f"recovery ({name})", region=region)
+    ``margin`` (``None`` params or ``_target_: null``: no strategy)."""
+    recovery: Recovery | None = parts.build(
+        "recovery", params, {"region_points": lambda: region_points}
+    )
+    return recovery
+
+
+def build_prior(params: Mapping[str, Any], episode: Episode) -> Prior:
+    """The initial belief of the ``start`` node (see :func:`eval.builtin.start`)."""
+    prior = parts.build("start", params, {"episode": lambda: episode})
+    if not isinstance(prior, Prior):
+        raise ConfigError(
+            f"start._target_ must return an estimators.base.Prior, got {type(prior).__name__}"
+        )
+    return prior
+
+
+def build_extractor(params: Mapping[str, Any]) -> Any:
+    """The extractor function with its options bound (validated by the extractor module when
+    it is a built-in)."""
+    fn = parts.function("extractor", params)
+    base = getattr(fn, "func", fn)
+    name = getattr(base, "__name__", "")
+    if extraction.EXTRACTORS.get(name) is base:
+        try:
+            extraction.make(name, **getattr(fn, "keywords", {}))
+        except ConfigError:
+            raise
+        except Exception as exc:
+            raise ConfigError(str(exc).splitlines()[0]) from None
+    return fn
+
+
+def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
+    """The estimator of a resolved config (``cfg`` as a plain dict).
+
+    The estimator's constructor asks for what it needs by name: ``motion``, ``measurement``
+    (with its likelihood), ``num_particles`` (the top-level ``particles``),
+    ``resample_threshold``, ``resampler``, ``extractor``, ``recovery``, ``episode``.
+    """
+    motion = build_motion(cfg["motion"], episode)
+    measurement = build_likelihood(
+        cfg.get("likelihood"), build_measurement(cfg["measurement"], episode, motion)
+    )
+    wants_particles = uses_particles(cfg["estimator"])
+    particles = _check_particles(cfg.get("particles")) if wants_particles else None
+    if particles is not None:
+        every = int((cfg.get("output") or {}).get("snapshot_every", 50))
+        n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
+        check_particle_memory(particles, motion.state_space.dim, n_snapshots)
+    threshold = cfg.get("resample_threshold")
+    context: dict[str, Callable[[], Any]] = {
+        "motion": lambda: motion,
+        "measurement": lambda: measurement,
+        "num_particles": lambda: particles,
+        "resample_threshold": lambda: None if threshold is None else float(threshold),
+        "resampler": lambda: parts.function("resampler", cfg["resampler"]),
+        "extractor": lambda: build_extractor(cfg["extractor"]),
+        "recovery": lambda: build_recovery(cfg.get("recovery"), builtin.region_points(episode)),
+        "episode": lambda: episode,
+    }
+    estimator: Estimator = parts.build("estimator", cfg["estimator"], context)
+    return estimator
+
+
+# -- validation before any work ---------------------------------------------------------------
 
 
 def number_list(value: Any, n: int, key: str, what: str) -> tuple[float, ...]:
@@ -382,73 +317,57 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
-# -- validation before any work ---------------------------------------------------------------
+#: The run supplies these parameters by name (see docs/how-to/plugins.md), so the schema check
+#: before the data is read does not ask the config for them.
+SUPPLIED: dict[str, set[str]] = {
+    "dataset": set(),
+    "motion": {"mean_speed", "episode"},
+    "measurement": {"state_space", "landmark", "landmarks", "episode"},
+    "likelihood": {"base"},
+    "recovery": {"region_points"},
+    "start": {"episode"},
+    "estimator": {
+        "motion",
+        "measurement",
+        "num_particles",
+        "resample_threshold",
+        "resampler",
+        "extractor",
+        "recovery",
+        "episode",
+    },
+}
 
 
-def _group_name(cfg: dict[str, Any], group: str, registry: Any, required: bool = True) -> None:
-    params = cfg.get(group)
-    if params is None and not required:
-        return
-    if not isinstance(params, dict):
-        raise ConfigError(f"{group}: expected a config group, got {params!r}")
-    name, _ = _pop_name(params, group)
-    _choose(registry, name, group)
+def validate_config(cfg: Mapping[str, Any]) -> None:
+    """Check a resolved config before any work: every part's target, keys and types (against
+    its signature), the top-level values and the particle memory. One-line :class:`ConfigError`.
 
-
-def _check_sigmas(params: Any, section: str) -> None:
-    """Every ``sigma*`` key of a group is a standard deviation: a finite number >= 0."""
-    if not isinstance(params, dict):
-        return
-    for key, value in params.items():
-        if not str(key).startswith("sigma") or value is None:
-            continue
-        values = value if isinstance(value, list | tuple) else [value]
-        if not values or not all(_is_number(v) and v >= 0 for v in values):
-            raise ConfigError(
-                f"{section}.{key} must be a standard deviation (a finite number >= 0), "
-                f"got {value!r}"
-            )
-
-
-def validate_config(cfg: dict[str, Any]) -> None:
-    """Check names, ranges and the particle memory of a resolved config before any work.
-
-    Raises :class:`ConfigError` (one line, naming the key and the valid choices or range).
-    What needs the data (eq. 2's mean speed, the landmark, the state dimension of other
-    models) is checked again when the parts are built.
+    The parts' own constructors check their values when they are built (after the dataset is
+    read, since some values come from it).
     """
-    _group_name(cfg, "dataset", DATASETS)
-    _group_name(cfg, "estimator", ESTIMATORS)
-    _group_name(cfg, "motion", MOTIONS)
-    _group_name(cfg, "measurement", MEASUREMENTS)
-    _group_name(cfg, "resampler", resampling.RESAMPLERS)
-    _group_name(cfg, "extractor", extraction.EXTRACTORS)
-    _group_name(cfg, "likelihood", dict.fromkeys(LIKELIHOODS), required=False)
-    _group_name(cfg, "recovery", RECOVERIES, required=False)
-    for group in ("motion", "measurement", "dataset"):
-        _check_sigmas(cfg.get(group), group)
-    particles = _check_particles(cfg.get("particles"))
+    for group, supplied in SUPPLIED.items():
+        node = cfg.get(group)
+        if node is None and group in ("likelihood", "recovery"):
+            continue
+        fn, params = parts.prepare(group, node)
+        if fn is not None:
+            parts.check_params(fn, params, group, supplied)
+    for group in ("resampler", "extractor"):
+        if group in cfg:
+            parts.function(group, cfg[group])
     threshold = cfg.get("resample_threshold")
     if threshold is not None and not (_is_number(threshold) and 0 < threshold <= 1):
         raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
     seed = cfg.get("seed")
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
-    start = cfg.get("start")
-    kind = start.get("kind") if isinstance(start, dict) else None
-    if kind not in ("known", "unknown"):
-        raise ConfigError(f"start: kind must be 'known' or 'unknown', got {kind!r}")
-    if cfg.get("likelihood") is not None:
-        dummy: Any = SeedPylonMeasurement()  # only the likelihood's own parameters are checked
-        build_likelihood(cfg["likelihood"], dummy)
-    if cfg.get("recovery") is not None:
-        build_recovery(cfg["recovery"], [[0.0, 0.0], [1.0, 1.0]])
     output = cfg.get("output") or {}
     every = output.get("snapshot_every", 50)
     if not isinstance(every, int) or isinstance(every, bool) or every < 0:
         raise ConfigError(f"output.snapshot_every must be an integer >= 0, got {every!r}")
-    if cfg["estimator"].get("name") in PARTICLE_ESTIMATORS:
-        check_particle_memory(particles, 3)  # the pose is the smallest state
+    if uses_particles(cfg["estimator"]):
+        check_particle_memory(_check_particles(cfg.get("particles")), 3)  # the smallest state
 
 
 def _check_particles(particles: Any) -> int:
@@ -461,180 +380,3 @@ def _check_particles(particles: Any) -> int:
             f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {particles!r}"
         )
     return particles
-
-
-# -- estimators -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class Parts:
-    """The models and filter settings an estimator builder receives."""
-
-    motion: MotionModel
-    measurement: MeasurementModel
-    particles: int
-    resampler: str
-    extractor: str
-    resample_threshold: float | None
-    options: dict[str, Any]
-    #: Keyword options of the extractor (``extractor.radius`` for ``subtractive``).
-    extractor_options: dict[str, Any] = field(default_factory=dict)
-    recovery: Recovery | None = None
-
-
-def _estimator_pf(parts: Parts) -> Estimator:
-    unknown = sorted(set(parts.options) - {"compiled"})
-    if unknown:
-        raise ConfigError(f"estimator (pf): unknown key(s) {unknown}; valid: ['compiled']")
-    compiled = parts.options.get("compiled", "auto")
-    if not (isinstance(compiled, bool) or compiled == "auto"):
-        raise ConfigError(f"estimator.compiled must be true, false or auto, got {compiled!r}")
-    try:
-        resampler = resampling.get(parts.resampler)
-        extractor = extraction.make(parts.extractor, **parts.extractor_options)
-    except EstimationError as exc:
-        raise ConfigError(str(exc)) from None
-    try:
-        return ParticleFilter(
-            motion=parts.motion,
-            measurement=parts.measurement,
-            num_particles=parts.particles,
-            resampler=resampler,
-            extractor=extractor,
-            resample_threshold=parts.resample_threshold,
-            compiled=compiled,
-            recovery=parts.recovery,
-        )
-    except EstimationError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def _estimator_ekf(parts: Parts) -> Estimator:
-    if parts.options:
-        raise ConfigError(f"estimator (ekf): unknown key(s) {sorted(parts.options)}")
-    from estimators.ekf import EKF  # filterpy imports scipy.stats (~1 s): only when used
-
-    return EKF(motion=parts.motion, measurement=parts.measurement)
-
-
-def _estimator_ukf(parts: Parts) -> Estimator:
-    from estimators.ukf import UKF
-
-    return construct(
-        UKF,
-        parts.options,
-        "estimator (ukf)",
-        motion=parts.motion,
-        measurement=parts.measurement,
-    )
-
-
-ESTIMATORS: dict[str, Callable[[Parts], Estimator]] = {
-    "pf": _estimator_pf,
-    "ekf": _estimator_ekf,
-    "ukf": _estimator_ukf,
-}
-#: Estimators that use particles (the others ignore ``particles``, resampler and extractor).
-PARTICLE_ESTIMATORS = {"pf"}
-
-
-def build_prior(params: dict[str, Any], episode: Episode) -> Prior:
-    """``start=known``: the scenario's start pose. ``start=unknown``: the expected path's
-    bounding box (or, without one, the scenario's ``area``, else the landmarks' bounding box)
-    plus ``margin`` (m), yaw from the first compass reading (uniform when the dataset has no
-    compass: ``first_yaw`` is NaN)."""
-    p = dict(params)
-    kind = p.pop("kind", None)
-    if kind == "known":
-        allowed = {"pose_std"}
-    elif kind == "unknown":
-        allowed = {"margin", "yaw_std"}
-    else:
-        raise ConfigError(f"start: kind must be 'known' or 'unknown', got {kind!r}")
-    unknown = sorted(set(p) - allowed)
-    if unknown:
-        raise ConfigError(f"start ({kind}): unknown key(s) {unknown}; valid: {sorted(allowed)}")
-    if kind == "known":
-        raw = p.get("pose_std", (0.01, 0.01, 0.01))
-        std = number_list(raw, 3, "start.pose_std", "three numbers >= 0 (m, m, rad)")
-        if min(std) < 0:
-            raise ConfigError(f"start.pose_std must be three numbers >= 0, got {raw!r}")
-        return Prior(
-            kind="known", pose=episode.scenario.start_pose, pose_std=(std[0], std[1], std[2])
-        )
-    margin_raw, yaw_raw = p.get("margin", 1.0), p.get("yaw_std", 0.0)
-    if not (_is_number(margin_raw) and _is_number(yaw_raw)):
-        raise ConfigError(
-            f"start: margin and yaw_std must be numbers >= 0, got {margin_raw!r}, {yaw_raw!r}"
-        )
-    margin, yaw_std = float(margin_raw), float(yaw_raw)
-    if margin < 0 or yaw_std < 0:
-        raise ConfigError(f"start: margin and yaw_std must be >= 0, got {margin}, {yaw_std}")
-    sc = episode.scenario
-    if sc.expected_path is not None:
-        lo, hi = sc.expected_path.min(axis=0) - margin, sc.expected_path.max(axis=0) + margin
-    elif sc.area is not None:
-        lo = np.array([sc.area[0], sc.area[2]]) - margin
-        hi = np.array([sc.area[1], sc.area[3]]) + margin
-    else:
-        lo, hi = sc.landmarks.min(axis=0) - margin, sc.landmarks.max(axis=0) + margin
-    no_compass = not np.isfinite(episode.first_yaw)
-    pose = np.array([*(lo + hi) / 2, 0.0 if no_compass else episode.first_yaw])
-    return Prior(
-        kind="unknown",
-        pose=pose,
-        box=(lo[0], hi[0], lo[1], hi[1]),
-        yaw_std=yaw_std,
-        yaw_uniform=no_compass,
-    )
-
-
-def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
-    """The estimator of a resolved config (``cfg`` as a plain dict)."""
-    est_name, est_opts = _pop_name(cfg["estimator"], "estimator")
-    builder = _choose(ESTIMATORS, est_name, "estimator")
-    motion_name, motion_params = _pop_name(cfg["motion"], "motion")
-    meas_name, meas_params = _pop_name(cfg["measurement"], "measurement")
-    _check_kind("motion", motion_name, episode)
-    _check_kind("measurement", meas_name, episode)
-    motion = _choose(MOTIONS, motion_name, "motion")(motion_params, episode)
-    measurement = _choose(MEASUREMENTS, meas_name, "measurement")(meas_params, episode, motion)
-    measurement = build_likelihood(cfg.get("likelihood"), measurement)
-    particles = _check_particles(cfg.get("particles"))
-    threshold = cfg.get("resample_threshold")
-    if threshold is not None and not (isinstance(threshold, int | float) and 0 < threshold <= 1):
-        raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
-    res_name, res_opts = _pop_name(cfg["resampler"], "resampler")
-    ext_name, ext_opts = _pop_name(cfg["extractor"], "extractor")
-    if res_opts:
-        raise ConfigError(f"resampler: unknown key(s) {sorted(res_opts)}")
-    _choose(resampling.RESAMPLERS, res_name, "resampler")
-    _choose(extraction.EXTRACTORS, ext_name, "extractor")
-    try:
-        extraction.make(ext_name, **ext_opts)
-    except EstimationError as exc:
-        raise ConfigError(str(exc)) from None
-    recovery = None
-    if est_name in PARTICLE_ESTIMATORS:
-        every = int((cfg.get("output") or {}).get("snapshot_every", 50))
-        n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
-        check_particle_memory(particles, motion.state_space.dim, n_snapshots)
-        sc = episode.scenario
-        points = [sc.landmarks]
-        if sc.expected_path is not None:
-            points.append(sc.expected_path)
-        if sc.area is not None:
-            points.append(np.array([[sc.area[0], sc.area[2]], [sc.area[1], sc.area[3]]]))
-        recovery = build_recovery(cfg.get("recovery"), np.concatenate(points))
-    parts = Parts(
-        motion=motion,
-        measurement=measurement,
-        particles=particles,
-        resampler=res_name,
-        extractor=ext_name,
-        resample_threshold=None if threshold is None else float(threshold),
-        options=est_opts,
-        extractor_options=ext_opts,
-        recovery=recovery,
-    )
-    return builder(parts)

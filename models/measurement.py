@@ -16,6 +16,7 @@ the reading is rotated with the *predicted* yaw and then treated as given.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -46,8 +47,11 @@ class SeedPylonMeasurement(GaussianMeasurementModel):
         Where the filter's state keeps x, y and yaw.
     """
 
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "pylon"
+
     landmark: tuple[float, float] = (5.0, -5.0)
-    sigma: float = 0.2
+    sigma: float = 0.1
     state_space: StateSpace = POSE_SPACE
     dim: int = 2
     angle_indices: tuple[int, ...] = ()
@@ -111,6 +115,9 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
     state_space : StateSpace
         Where the filter's state keeps x, y and yaw.
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "pylon"
 
     landmark: tuple[float, float] = (5.0, -5.0)
     sigma: float = 0.02

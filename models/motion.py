@@ -20,6 +20,7 @@ and ``Var(V_p) = (2V)^2 / 12``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -42,6 +43,9 @@ class SeedMotion:
     sigma_yaw : float
         Standard deviation of the compass perturbation, rad.
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "pylon"
 
     mean_speed: float
     sigma_yaw: float = 0.024
@@ -127,6 +131,9 @@ class SpeedStateMotion:
     sigma_pos : float
         Position diffusion (slip, wander), m per sqrt(s).
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "pylon"
 
     sigma_speed: float = 0.5
     sigma_yaw: float = 0.024
@@ -214,6 +221,9 @@ class ImuAccelMotion:
     first step of a log) keeps ``theta_dot``. ``fixed_dt`` replaces the log's time steps by a
     constant (the lab used 0.1 s throughout; null = the episode's own ``dt``).
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "pylon"
 
     accel_var: tuple[float, float] = (1.8373, 1.1991)
     yaw_var: float = 5.8709e-4

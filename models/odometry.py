@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -120,6 +120,9 @@ class UnicycleOdometry:
     alpha_vw : float
         Turn error growing with the distance travelled, rad/sqrt(m).
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "odometry_range_bearing"
 
     sigma_v: float = 0.01
     sigma_w: float = 0.02

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -60,6 +61,9 @@ class RangeBearingMeasurement:
         Chi-square (2 dof) gate on the normalised innovation squared, for Kalman filters
         (13.8 = 99.9 %).
     """
+
+    #: The sensor suite (``Episode.kind``) this model is written for.
+    episode_kind: ClassVar[str] = "odometry_range_bearing"
 
     landmarks: tuple[tuple[float, float], ...]
     sigma_range: float = 0.15

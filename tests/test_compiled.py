@@ -356,7 +356,7 @@ def test_config_switch(short_episode: Episode, monkeypatch: pytest.MonkeyPatch) 
         wiring.build_estimator(
             {**sub, "estimator": {"name": "pf", "compiled": True}}, short_episode
         )
-    with pytest.raises(wiring.ConfigError, match="compiled must be true, false or auto"):
+    with pytest.raises(wiring.ConfigError, match=r"estimator\.compiled must be true or false or"):
         wiring.build_estimator(seed_cfg(50, estimator={"name": "pf", "compiled": 1}), short_episode)
 
 

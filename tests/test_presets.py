@@ -25,13 +25,18 @@ def test_lab3_ekf_preset_is_the_labs_design() -> None:
     c = resolved("experiment=lab3_ekf")
     assert c["estimator"]["name"] == "ekf"
     assert c["motion"] == {
+        "_target_": "models.motion.ImuAccelMotion",
         "name": "imu_accel",
         "accel_var": [1.8373, 1.1991],
         "yaw_var": 5.8709e-4,
         "fixed_dt": 0.1,
     }
     assert c["measurement"]["name"] == "seed" and c["measurement"]["sigma"] == 0.0075
-    assert c["start"] == {"kind": "known", "pose_std": [1.0, 1.0, 1.0]}
+    assert c["start"] == {
+        "_target_": "eval.builtin.start",
+        "kind": "known",
+        "pose_std": [1.0, 1.0, 1.0],
+    }
 
 
 def test_lab4_report_preset_is_the_default() -> None:

@@ -123,17 +123,14 @@ def test_respread_finds_a_robot_far_from_every_particle(full_episode: Episode) -
 
 
 def test_recoveries_in_metrics_json_and_steps_csv(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
 ) -> None:
-    def gated(params: dict[str, Any], episode: Episode, motion: Any) -> Any:
-        return _Gated(landmark=(5.0, -5.0), sigma=float(params.get("sigma", 0.1)))
-
-    monkeypatch.setitem(wiring.MEASUREMENTS, "gated", gated)
+    gated = {"_target_": f"{_Gated.__module__}.{_Gated.__qualname__}", "name": "gated"}
     cfg: dict[str, Any] = {
         "dataset": {"name": "sim", "seed": 2, "n_steps": 300},
         "estimator": {"name": "pf"},
         "motion": {"name": "seed", "sigma_yaw": 0.024, "mean_speed": None},
-        "measurement": {"name": "gated", "sigma": 0.1},
+        "measurement": {**gated, "sigma": 0.1, "landmark": [5.0, -5.0]},
         "resampler": {"name": "systematic"},
         "extractor": {"name": "max_weight"},
         "start": {"kind": "unknown", "margin": 1.0, "yaw_std": 0.0},

@@ -1,5 +1,6 @@
 # The bundled default dataset: a simulated seed-scenario run with ground truth
 # (datasets/data/sim_default.csv, made by `python -m datasets.make_default`).
+_target_: datasets.sources.csv
 name: csv
 path: null
 # Longest accepted step between two time stamps (s); null = 10 x the median step.

@@ -1,5 +1,6 @@
 # A raw HMC ENGR205 lab log, read as it is (datasets/e205.py):
 #   dataset=e205 dataset.path=../shared/data/hmc_e205_pylon_square/2020_2_26__16_59_7_filtered.csv
+_target_: datasets.e205.load_e205
 name: e205
 path: ???
 time_base: stamps    # stamps: the real (irregular) time base; fixed: t = k * fixed_dt (the labs)

@@ -1,6 +1,7 @@
 # One robot of the UTIAS MRCLAM dataset (datasets/mrclam.py), as a merged event stream:
 #   dataset=mrclam dataset.root=../shared/data/MRCLAM_Dataset6 dataset.robot=1 \
 #     motion=unicycle measurement=range_bearing start=known
+_target_: datasets.sources.mrclam
 name: mrclam
 root: ???
 robot: 1                  # 1..5

@@ -1,4 +1,5 @@
 # The seed-scenario simulator, generated in memory: `dataset=sim dataset.seed=3`.
+_target_: datasets.sources.sim
 name: sim
 seed: 0
 n_steps: 1010

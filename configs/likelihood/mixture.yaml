@@ -1,5 +1,7 @@
 # Robust: (1 - outlier_prob) x Gaussian + outlier_prob x uniform over a disc of outlier_radius
 # in the measurement space (wrong detections). Changes particle weights only (not the EKF/UKF).
+_target_: models.robust.RobustMeasurement
 name: mixture
+kind: mixture
 outlier_prob: 0.05
 outlier_radius: 10.0   # m

@@ -1,5 +1,6 @@
 # Range and bearing to identified landmarks (models/range_bearing.py); rows
 # [landmark_index, range, bearing]. Robust likelihood: (1 - eps) Gaussian + eps uniform.
+_target_: models.range_bearing.RangeBearingMeasurement
 name: range_bearing
 sigma_range: 0.15     # m (absorbs per-landmark range biases of ~0.1 m)
 sigma_bearing: 0.05   # rad

@@ -1,6 +1,7 @@
 # Unicycle driven by odometry segments [dt, v, w] (models/odometry.py), integrated once per step.
 # Noise variances per segment: distance sigma_v^2 dt + alpha_v^2 |d|; turn sigma_w^2 dt +
 # alpha_w^2 |turn| + alpha_vw^2 |d|.
+_target_: models.odometry.UnicycleOdometry
 name: unicycle
 sigma_v: 0.01     # m/sqrt(s)
 sigma_w: 0.02     # rad/sqrt(s)

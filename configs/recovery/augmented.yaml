@@ -4,7 +4,11 @@
 # by a random pose (uniform over the expected path's bounding box plus margin, yaw near the
 # estimate's) with probability inject_fraction. Recovers a kidnapped robot. Degenerate
 # updates re-spread every particle over the box.
+_target_: eval.builtin.recovery
 name: augmented
+on_degenerate: respread
+uniform_fraction: 1.0     # a degenerate update re-spreads every particle over the box
+inject: true
 alpha_slow: 0.01
 alpha_fast: 0.1
 min_drop: 20.0            # nats

@@ -1,7 +1,10 @@
 # When every particle's weight vanishes (-inf/NaN), re-spread the particles: uniform_fraction of
 # them uniformly over the expected path's bounding box plus margin, the rest around the current
 # estimate with standard deviations `spread`; then weight them with the step's measurement.
+_target_: eval.builtin.recovery
 name: respread
+on_degenerate: respread
+inject: false
 spread: [0.5, 0.5, 0.1]   # m, m, rad
 uniform_fraction: 0.1
 margin: 1.0               # m, around the expected path and landmarks

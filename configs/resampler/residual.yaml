@@ -1,2 +1,3 @@
 # Resampling scheme (estimators/resampling.py).
+_target_: estimators.resampling.residual
 name: residual

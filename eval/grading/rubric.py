@@ -40,11 +40,12 @@ from typing import Any
 
 import yaml
 
+from eval import paths
 from eval.grading import GradingError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: Where named rubrics live: ``rubric=default`` is ``configs/grading/default.yaml``.
-RUBRIC_DIR = REPO_ROOT / "configs" / "grading"
+RUBRIC_DIR = paths.config_dir() / "grading"
 
 #: Metrics a test can score on (all: lower is better; metres or radians).
 METRICS = {
