@@ -13,3 +13,7 @@ if not getattr(_datasets, "IS_PFCOMPARE_DATASETS", False):  # pragma: no cover -
         f"installed and shadowing it? found {getattr(_datasets, '__file__', '?')}); "
         "run from the repository root or reinstall with `pip install -e .`"
     )
+
+from eval.version import __version__
+
+__all__ = ["__version__"]

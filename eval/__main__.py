@@ -33,7 +33,9 @@ def main(cfg: DictConfig) -> float | None:
     try:
         plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
     except Exception as exc:  # omegaconf's MissingMandatoryValue and interpolation errors
-        print(f"error: config: {exc}".splitlines()[0], file=sys.stderr)
+        from eval.overrides import first_line
+
+        print(f"error: config: {first_line(exc)}", file=sys.stderr)
         sys.exit(2)
     assert isinstance(plain, dict)
     output = plain.setdefault("output", {})

@@ -69,6 +69,7 @@ from estimators.particle_filter import ParticleFilter
 from estimators.run import clean_rows, run_filter
 from estimators.weights import normalize
 from eval import wiring
+from eval.cliargs import ArgumentParser
 from models.base import MeasurementModel, MotionModel
 from models.frames import global_to_lidar
 from models.measurement import SeedPylonMeasurement
@@ -631,7 +632,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--child"]:
         _child(argv[1], int(argv[2]), int(argv[3]), int(argv[4]))
         return 0
-    ap = argparse.ArgumentParser(prog="python -m eval.bench", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="python -m eval.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=parse_sizes, default=SIZES, help="e.g. 1e3,1e5")
     ap.add_argument("--impls", default=",".join(IMPLEMENTATIONS), help="comma-separated")
     ap.add_argument("--repeats", type=int, default=3)

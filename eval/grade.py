@@ -127,9 +127,15 @@ def main(argv: list[str] | None = None) -> int:
     from eval.grading import GradingError
     from eval.grading.grader import check_child_user, check_rubric, find_submissions
     from eval.grading.rubric import load_rubric
+    from eval.overrides import check_overrides
 
     args = list(sys.argv[1:] if argv is None else argv)
     args = [a for a in args if a not in ("-m", "--multirun")]
+    try:  # unknown keys, bad types: one line and exit 2 (never Hydra's multi-line error)
+        check_overrides(args, config_name="grade")
+    except EstimationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
     if any(a in ("-h", "--help", "--hydra-help", "--cfg", "-c", "--info") for a in args):
         sys.argv = [sys.argv[0], *args]
         grade_job()

@@ -282,10 +282,10 @@ def _explain(exc: BaseException, overrides: list[str], comp: _Composer, base: An
         head = key.split(".", 1)[0]
         context = f" ({head}={chosen[head]})" if chosen.get(head) else ""
         _walk(composed, key, context)
-    return _first_line(exc)
+    return first_line(exc)
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
     """The most specific line of a Hydra/OmegaConf error, with its key."""
     from omegaconf.errors import OmegaConfBaseException
 
@@ -322,7 +322,7 @@ def check_overrides(
             try:
                 base = comp.compose([])
             except Exception as exc:
-                raise OverrideError(f"config: {_first_line(exc)}") from None
+                raise OverrideError(f"config: {first_line(exc)}") from None
             comp.extra += [o for o in cmd.overrides if o.lstrip("+").startswith("hydra.searchpath")]
             overrides = replace_targets(cmd.overrides, _user_groups(base))
             for variant in _sweep_variants(overrides) if overrides else []:

@@ -38,6 +38,7 @@ from typing import Any
 
 import yaml
 
+from datasets.types import DatasetError
 from models.errors import EstimationError
 
 #: Keys of a node that label the part and are not passed to its target.
@@ -316,6 +317,8 @@ def build(
         else:  # a callable put in the node by Python code
             call = functools.partial(fn, **_tuples(params))
         return call(**extra)
+    except DatasetError:
+        raise  # a problem with the data file, which names itself
     except (EstimationError, TypeError, ValueError) as exc:
         raise ConfigError(_in_section(section, exc)) from None
 

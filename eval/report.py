@@ -23,7 +23,6 @@ Exit codes: 0 report written; 2 bad SWEEP_DIR (missing, or no finished run in it
 
 from __future__ import annotations
 
-import argparse
 import base64
 import datetime as _dt
 import hashlib
@@ -43,6 +42,7 @@ import yaml
 
 from datasets.atomic import atomic_write_text
 from eval import report_figures as rf
+from eval.cliargs import ArgumentParser
 from eval.results import METRICS_FILE, STEPS_FILE, is_complete, load_metrics, load_run
 from eval.stats import ci_table, format_ci
 from models.errors import EstimationError
@@ -785,7 +785,7 @@ def write_report(sweep_dir: str | Path) -> ReportPaths:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m eval.report",
         description="Comparison report (results.csv, report.md, report.html) of saved runs.",
     )

@@ -15,7 +15,7 @@ import pandas as pd
 
 from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
-from eval import interrupt, metrics, parts, wiring
+from eval import interrupt, metrics, parts, version, wiring
 from eval.results import RunResult, save_run
 
 #: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
@@ -74,6 +74,10 @@ def summarize(
     finite_nees = nees[np.isfinite(nees)]
     est_name = parts.label(cfg["estimator"])
     is_pf = wiring.uses_particles(cfg["estimator"])
+
+    def takes(name: str) -> bool:
+        return wiring.estimator_takes(cfg["estimator"], name)
+
     ll = fr.log_likelihood[np.isfinite(fr.log_likelihood)]
     n_rows = int(
         sum(
@@ -87,8 +91,8 @@ def summarize(
         "dataset": episode.name,
         "dataset_source": episode.source,
         "particles": cfg["particles"] if is_pf else None,
-        "resampler": parts.label(cfg["resampler"]) if is_pf else None,
-        "extractor": parts.label(cfg["extractor"]) if is_pf else None,
+        "resampler": parts.label(cfg["resampler"]) if takes("resampler") else None,
+        "extractor": parts.label(cfg["extractor"]) if takes("extractor") else None,
         "motion": parts.label(cfg["motion"]),
         "measurement": parts.label(cfg["measurement"]),
         "start": parts.label(cfg["start"]),
@@ -119,7 +123,7 @@ def summarize(
         **_nis_metrics(fr),
         "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
         "n_updates": int(fr.updated.sum()),
-        "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
+        "mean_ess": float(np.nanmean(fr.ess)) if is_pf and np.isfinite(fr.ess).any() else None,
         "recoveries": int(fr.recovered.sum()),
         "runtime_s": fr.runtime_s,
         "step_time_mean_ms": float(np.mean(fr.step_time) * 1e3),
@@ -212,11 +216,11 @@ def _prepare(estimator: Any) -> float:
     return float(prepare())
 
 
-def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
-    """Run one configuration and write its outputs into ``out_dir``."""
-    out = Path(out_dir)
+def execute(cfg: dict[str, Any]) -> tuple[RunResult, FilterResult]:
+    """Run one resolved configuration in memory (nothing written): the result and the filter's
+    per-step output (with the belief snapshots)."""
     t_start = time.perf_counter()
-    wiring.validate_config(cfg)  # names, ranges, memory: before any work
+    wiring.validate_config(cfg)  # names, keys, types, memory: before any work
     episode = wiring.build_dataset(cfg["dataset"])
     estimator = wiring.build_estimator(cfg, episode)
     prior = wiring.build_prior(cfg["start"], episode)
@@ -249,29 +253,46 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     m["jit_s"] = jit_s
     uses_compiled = getattr(estimator, "uses_compiled", None)
     m["pf_path"] = None if uses_compiled is None else ("compiled" if uses_compiled else "numpy")
+    m.update(version.provenance())
     m["config"] = cfg
     result = RunResult(
         metrics=m,
         steps=steps,
         arrays=belief_arrays(episode, fr, estimator.state_space.pose_indices),
     )
-    if output.get("plots", True):
-        from eval.plots import plot_error, plot_trajectory
-
-        out.mkdir(parents=True, exist_ok=True)
-        plot_trajectory(result, out / "trajectory.png")
-        plot_error(result, out / "error.png")
     m["wall_s"] = time.perf_counter() - t_start
+    return result, fr
+
+
+def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
+    """Run one configuration and write its outputs into ``out_dir``."""
+    out = Path(out_dir)
+    t_start = time.perf_counter()
+    result, _ = execute(cfg)
+    if cfg.get("output", {}).get("plots", True):
+        write_plots(result, out)
+    result.metrics["wall_s"] = time.perf_counter() - t_start
     interrupt.check()
     save_run(result, out)
     return result
+
+
+def write_plots(result: RunResult, out_dir: str | Path) -> None:
+    """``trajectory.png`` and ``error.png`` of a run into ``out_dir``."""
+    from eval.plots import plot_error, plot_trajectory
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plot_trajectory(result, out / "trajectory.png")
+    plot_error(result, out / "error.png")
 
 
 def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:
     """The short summary the CLI prints."""
     what = m["estimator"]
     if m.get("particles"):
-        what += f" ({m['particles']} particles, {m['resampler']}, {m['extractor']})"
+        settings = [f"{m['particles']} particles", m.get("resampler"), m.get("extractor")]
+        what += f" ({', '.join(str(s) for s in settings if s)})"
     ate = "n/a (no ground truth)" if m["ate_rmse"] is None else f"{m['ate_rmse']:.4f} m"
     path = "n/a (no expected path)" if m["path_rmse"] is None else f"{m['path_rmse']:.4f} m"
     if m.get("heading_rmse") is not None:

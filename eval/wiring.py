@@ -149,6 +149,17 @@ def uses_particles(node: Mapping[str, Any] | None) -> bool:
     return "num_particles" in accepted or bool(getattr(fn, "uses_particles", False))
 
 
+def estimator_takes(node: Mapping[str, Any] | None, name: str) -> bool:
+    """Whether the estimator of ``node`` takes the parameter ``name`` (e.g. ``resampler``)."""
+    if not isinstance(node, Mapping):
+        return False
+    try:
+        fn, _ = parts.prepare("estimator", node)
+    except ConfigError:
+        return False
+    return fn is not None and name in parts.signature_params(fn)[0]
+
+
 def is_particle_estimator(name: str) -> bool:
     """Whether the estimator option ``name`` takes particles (see :func:`uses_particles`)."""
     return uses_particles({"name": name})
@@ -276,7 +287,8 @@ def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
 
     The estimator's constructor asks for what it needs by name: ``motion``, ``measurement``
     (with its likelihood), ``num_particles`` (the top-level ``particles``),
-    ``resample_threshold``, ``resampler``, ``extractor``, ``recovery``, ``episode``.
+    ``resample_threshold``, ``resampler``, ``extractor``, ``recovery``, ``episode``, ``start``
+    (the start kind).
     """
     motion = build_motion(cfg["motion"], episode)
     measurement = build_likelihood(
@@ -298,6 +310,7 @@ def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
         "extractor": lambda: build_extractor(cfg["extractor"]),
         "recovery": lambda: build_recovery(cfg.get("recovery"), builtin.region_points(episode)),
         "episode": lambda: episode,
+        "start": lambda: parts.label(cfg.get("start")) or "unknown",
     }
     estimator: Estimator = parts.build("estimator", cfg["estimator"], context)
     return estimator
@@ -335,6 +348,7 @@ SUPPLIED: dict[str, set[str]] = {
         "extractor",
         "recovery",
         "episode",
+        "start",
     },
 }
 

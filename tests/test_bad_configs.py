@@ -198,7 +198,7 @@ def test_bad_expected_path_in_sidecar_is_a_dataset_error(tmp_path: Path) -> None
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        (["estimator=kalman"], "unknown estimator 'kalman'; valid: ekf, pf, ukf"),
+        (["estimator=kalman"], "unknown estimator 'kalman'; valid: ekf, pf, submission, ukf"),
         (["resampler=magic"], "unknown resampler 'magic'; valid: multinomial, residual,"),
         (["extractor=median"], "unknown extractor 'median'; valid: max_weight, mean,"),
         (["-m", "resampler=systematic,magic"], "unknown resampler 'magic'"),
@@ -261,7 +261,10 @@ def test_a_replaced_target_replaces_the_groups_keys() -> None:
 def test_cli_bad_configs_exit_2_one_line(tmp_path: Path) -> None:
     missing = tmp_path / "missing.csv"  # a name, key or type error comes before the dataset
     cases: list[tuple[list[str], str]] = [
-        (["estimator=kalman"], "error: unknown estimator 'kalman'; valid: ekf, pf, ukf"),
+        (
+            ["estimator=kalman"],
+            "error: unknown estimator 'kalman'; valid: ekf, pf, submission, ukf",
+        ),
         (["resampler=magic"], "error: unknown resampler 'magic'; valid: multinomial,"),
         (["extractor=median"], "error: unknown extractor 'median'; valid: max_weight, mean,"),
         (["-m", "resampler=systematic,magic"], "error: unknown resampler 'magic'"),
