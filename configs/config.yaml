@@ -14,6 +14,9 @@ defaults:
   # Named presets that bundle the settings of a published result (configs/experiment/):
   # `experiment=lab4_report`, `experiment=lab3_ekf`, `experiment=speed_lidar`.
   - experiment: null
+  # Sweeps (-m): finished runs are dropped before any job starts, failed runs are recorded and
+  # the sweep goes on (configs/hydra/sweeper/resume.yaml, docs/how-to/sweeps.md).
+  - override hydra/sweeper: resume
 
 # Number of particles (particle estimators only).
 particles: 1000

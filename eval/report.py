@@ -43,7 +43,15 @@ import yaml
 
 from datasets.atomic import atomic_write_text
 from eval import report_figures as rf
-from eval.results import METRICS_FILE, STEPS_FILE, is_complete, load_metrics, load_run
+from eval.results import (
+    FAILED_FILE,
+    METRICS_FILE,
+    STEPS_FILE,
+    is_complete,
+    load_failure,
+    load_metrics,
+    load_run,
+)
 from eval.stats import ci_table, format_ci
 from models.errors import EstimationError
 
@@ -119,10 +127,17 @@ class Collected:
 
 
 def find_runs(root: Path) -> tuple[list[Path], list[Path]]:
-    """Finished run directories under ``root`` and Hydra job directories without one."""
+    """Finished run directories under ``root`` and Hydra job directories without one.
+
+    Hidden folders (``.batches``: the jobs of a batched sweep; ``.submitit``) hold no runs.
+    """
     finished: list[Path] = []
     unfinished: list[Path] = []
-    for hydra_dir in sorted({p.parent for p in root.rglob(METRICS_FILE)} | set(_job_dirs(root))):
+    found = {p.parent for p in root.rglob(METRICS_FILE)} | set(_job_dirs(root))
+    found |= {p.parent for p in root.rglob(FAILED_FILE)}
+    for hydra_dir in sorted(found):
+        if any(part.startswith(".") for part in hydra_dir.relative_to(root).parts):
+            continue
         (finished if is_complete(hydra_dir) else unfinished).append(hydra_dir)
     return finished, unfinished
 
@@ -570,12 +585,31 @@ def build_report(
         f"{len(col.runs)} finished runs under `{base}` (written {when}); every number below is "
         f"read from their saved results (`results.csv` has one row per run)."
     )
-    if col.unfinished:
-        shown = ", ".join(f"`{u}`" for u in col.unfinished[:10])
-        more = f" and {len(col.unfinished) - 10} more" if len(col.unfinished) > 10 else ""
+    failures = {u: load_failure(base / u) for u in col.unfinished}
+    failed = {u: f for u, f in failures.items() if f is not None}
+    other = [u for u in col.unfinished if u not in failed]
+    if other:
+        shown = ", ".join(f"`{u}`" for u in other[:10])
+        more = f" and {len(other) - 10} more" if len(other) > 10 else ""
         doc.para(
-            f"{len(col.unfinished)} run directories hold no finished run and are left out "
-            f"(interrupted or failed; rerun the sweep to complete them): {shown}{more}."
+            f"{len(other)} run directories hold no finished run and are left out "
+            f"(interrupted; rerun the sweep to complete them): {shown}{more}."
+        )
+    if failed:
+        doc.heading("Failed runs")
+        doc.para(
+            f"{len(failed)} runs failed and are left out of every table and figure; each "
+            f"directory's `{FAILED_FILE}` holds the error (and the traceback of an exception). "
+            "Repeating the sweep's command retries only these (and any unfinished ones)."
+        )
+        doc.table(
+            pd.DataFrame(
+                {
+                    "run": list(failed),
+                    "kind": [str(f.get("kind", "")) for f in failed.values()],
+                    "error": [str(f.get("error", "")) for f in failed.values()],
+                }
+            )
         )
     if n_dupes:
         doc.para(

@@ -212,12 +212,17 @@ def _prepare(estimator: Any) -> float:
     return float(prepare())
 
 
-def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
-    """Run one configuration and write its outputs into ``out_dir``."""
+def run(cfg: dict[str, Any], out_dir: str | Path, *, episode: Episode | None = None) -> RunResult:
+    """Run one configuration and write its outputs into ``out_dir``.
+
+    ``episode``: the dataset ``cfg["dataset"]`` describes, already loaded (the runs of a batch
+    share it); None loads it.
+    """
     out = Path(out_dir)
     t_start = time.perf_counter()
     wiring.validate_config(cfg)  # names, ranges, memory: before any work
-    episode = wiring.build_dataset(cfg["dataset"])
+    if episode is None:
+        episode = wiring.build_dataset(cfg["dataset"])
     estimator = wiring.build_estimator(cfg, episode)
     prior = wiring.build_prior(cfg["start"], episode)
     rng = make_rng(cfg["seed"])

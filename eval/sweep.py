@@ -25,7 +25,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from eval.results import METRICS_FILE, _jsonable, is_complete, load_metrics
+from eval.results import FAILED_FILE, METRICS_FILE, _jsonable, is_complete, load_metrics
 
 #: Config keys that do not change a run's numbers: ignored when deciding whether to resume.
 NON_RESULT_KEYS = ("output",)
@@ -159,6 +159,36 @@ def progress_enabled(setting: Any, stream: Any = None) -> bool:
     return bool(setting)
 
 
+#: Written beside the report: :func:`report_stamp` of the runs it was made from.
+REPORT_STAMP = ".report_stamp"
+
+
+def report_stamp(sweep_dir: Path) -> str:
+    """A digest of every result and failure file under ``sweep_dir`` (path, size, mtime): a
+    repeated sweep that changed none of them keeps its report instead of rebuilding it."""
+    import hashlib
+    import os
+
+    h = hashlib.sha256()
+    report_files = ("report.md", "report.html", "results.csv")
+    for name in report_files:
+        h.update(f"{name}:{(sweep_dir / name).exists()}\n".encode())
+    for root, dirs, files in os.walk(sweep_dir):
+        dirs.sort()
+        for f in sorted(files):
+            if f in (METRICS_FILE, FAILED_FILE):
+                st = os.stat(os.path.join(root, f))
+                h.update(f"{root}/{f}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def _read(path: Path) -> str | None:
+    try:
+        return path.read_text()
+    except OSError:
+        return None
+
+
 class SweepCallback(Callback):
     """Hydra callback: sweep-level progress bar and, at the end of a multirun, the report.
 
@@ -183,14 +213,25 @@ class SweepCallback(Callback):
             self._bar = None
         if not self.report:
             return
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        stamp = report_stamp(sweep_dir)
+        stamp_file = sweep_dir / REPORT_STAMP
+        from eval import sweeper
+
+        outcome = sweeper.LAST_OUTCOME
+        if outcome is not None and outcome.launched == 0 and _read(stamp_file) == stamp:
+            print(f"report: {sweep_dir / 'report.html'} is up to date (no run changed)")
+            return
         from eval.report import ReportError, write_report
 
-        sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             paths = write_report(sweep_dir)
         except ReportError as exc:
             print(f"error: report: {exc}", file=sys.stderr)
             return
+        from datasets.atomic import atomic_write_text
+
+        atomic_write_text(stamp_file, report_stamp(sweep_dir))
         print(f"report: {paths.html} ({paths.n_runs} runs; table {paths.csv})")
 
     def __getstate__(self) -> dict[str, Any]:

@@ -141,9 +141,11 @@ def test_resume_runs_only_the_missing(tmp_path: Path) -> None:
     assert len(col.runs) == 4 and sorted(col.unfinished) == sorted(d.name for d in killed)
     proc = sweep(sd, *over, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    skipped = [ln for ln in proc.stdout.splitlines() if ln.startswith("skipped: ")]
+    # the finished runs are dropped before launching: no job starts for them
+    assert "sweep: 6 runs, 4 already finished, 2 launched, 0 failed" in proc.stdout
+    assert "skipped: " not in proc.stdout
     ran = [ln for ln in proc.stdout.splitlines() if ln.strip().startswith("outputs: ")]
-    assert len(skipped) == 4 and len(ran) == 2
+    assert len(ran) == 2
     assert sorted(Path(ln.split("outputs: ")[1]).name for ln in ran) == sorted(
         d.name for d in killed
     )
@@ -197,13 +199,14 @@ def test_joblib_and_submitit_local_launchers(tmp_path: Path) -> None:
         assert "report: " in proc.stdout and len(pd.read_csv(sd / RESULTS_CSV)) == 2
         if launcher == "submitit_local":
             assert (sd / ".submitit").is_dir()  # it really went through submitit
-    # resume through submitit too: the skip happens in its worker processes
+    # resume through submitit too: decided before launching, so no job is submitted at all
     before = [(d / "metrics.json").stat().st_mtime_ns for d in dirs]
+    logs = sorted((sd / ".submitit").rglob("*_log.out"))
     again = sweep(sd, "hydra/launcher=submitit_local", "particles=10,20", *SMALL, cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert [(d / "metrics.json").stat().st_mtime_ns for d in dirs] == before
-    logs = [p.read_text() for p in (sd / ".submitit").rglob("*_log.out")]
-    assert sum(log.count("skipped: ") for log in logs) == 2  # the jobs ran and skipped
+    assert sorted((sd / ".submitit").rglob("*_log.out")) == logs  # no new job
+    assert "2 already finished, 0 launched" in again.stdout
 
 
 def test_slurm_launcher_config_composes(tmp_path: Path) -> None:

@@ -1,0 +1,1 @@
+"""pfcompare's Hydra sweeper: resume decided before launching (see :mod:`eval.sweeper`)."""
