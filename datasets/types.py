@@ -15,11 +15,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from models.arrays import FloatArray
 from models.errors import EstimationError
-
-FloatArray = NDArray[np.float64]
 
 #: The seed scenario (report, Sec. I): pylon at (5, -5), clockwise 10 m square from the origin.
 SEED_LANDMARKS = ((5.0, -5.0),)

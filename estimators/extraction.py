@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from models.arrays import FloatArray
 from models.base import StateSpace
 from models.errors import EstimationError
 
-FloatArray = NDArray[np.float64]
 Extractor = Callable[[FloatArray, FloatArray, StateSpace], FloatArray]
 
 

@@ -13,9 +13,9 @@ from collections.abc import Callable
 import numpy as np
 
 from estimators.base import FloatArray, Prior
+from models import angles
 from models.base import LOG_2PI, MeasurementModel, StateSpace
 from models.errors import EstimationError
-from models.frames import wrap_angle
 
 
 class FilterDivergence(EstimationError):
@@ -35,11 +35,7 @@ def lift_prior(prior: Prior, state_space: StateSpace) -> tuple[FloatArray, Float
 
 def wrap_state(state_space: StateSpace, x: FloatArray) -> FloatArray:
     """``x`` with its angle dimensions wrapped to ``[-pi, pi)`` (a copy)."""
-    out = np.array(x, dtype=np.float64)
-    if state_space.angle_indices:
-        idx = list(state_space.angle_indices)
-        out[..., idx] = wrap_angle(out[..., idx])
-    return out
+    return angles.wrap_components(x, state_space.angle_indices)
 
 
 def symmetrize(p: FloatArray) -> FloatArray:
@@ -63,15 +59,10 @@ def measurement_mean(
     measurement: MeasurementModel,
 ) -> Callable[[FloatArray, FloatArray], FloatArray]:
     """A weighted mean in the measurement space (circular for its angle components)."""
-    angles = tuple(measurement.angle_indices)
+    indices = tuple(measurement.angle_indices)
 
     def mean(points: FloatArray, weights: FloatArray) -> FloatArray:
-        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        w = np.asarray(weights, dtype=np.float64)
-        out = np.asarray(w @ pts, dtype=np.float64)
-        for i in angles:
-            out[i] = np.arctan2(w @ np.sin(pts[:, i]), w @ np.cos(pts[:, i]))
-        return out
+        return angles.circular_weighted_mean(points, weights, indices)
 
     return mean
 
@@ -95,15 +86,20 @@ def within_gate(
     gate = getattr(measurement, "gate_nis", None)
     if gate is None:
         return True
+    nis = linearised_nis(measurement, row, x, p)
+    return bool(np.isfinite(nis) and nis <= float(gate))
+
+
+def linearised_nis(
+    measurement: MeasurementModel, row: FloatArray, x: FloatArray, p: FloatArray
+) -> float:
+    """The NIS ``y^T S^-1 y`` of one row at the belief ``(x, P)``, linearised as the EKF does:
+    ``y`` the wrapped innovation at ``x``, ``S = H P H^T + R`` (NaN if ``S`` is singular)."""
     xs = np.asarray(x, dtype=np.float64).reshape(1, -1)
     h = measurement.jacobian(xs[0], row)
-    s = h @ p @ h.T + measurement.noise_cov(row)
+    s = h @ np.asarray(p, dtype=np.float64) @ h.T + measurement.noise_cov(row)
     y = measurement.residual(measurement.observed(row, xs)[0], measurement.predict(xs, row)[0])
-    try:
-        nis = float(y @ np.linalg.solve(s, y))
-    except np.linalg.LinAlgError:
-        return False
-    return bool(nis <= float(gate))
+    return nis_of(y, s)
 
 
 def nis_of(residual: FloatArray, s: FloatArray) -> float:

@@ -23,9 +23,9 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from models.arrays import FloatArray
 from models.errors import EstimationError
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 Resampler = Callable[[np.random.Generator, FloatArray, int], IntArray]
 

@@ -9,9 +9,8 @@ a division of raw products (which underflows for 1000 particles and a 7.5 mm lid
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from models.arrays import FloatArray
 
 
 def log_sum_exp(log_weights: FloatArray) -> float:

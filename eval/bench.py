@@ -68,7 +68,7 @@ from estimators.base import Prior
 from estimators.particle_filter import ParticleFilter
 from estimators.run import clean_rows, run_filter
 from estimators.weights import normalize
-from eval import wiring
+from eval import metrics, wiring
 from models.base import MeasurementModel, MotionModel
 from models.frames import global_to_lidar
 from models.measurement import SeedPylonMeasurement
@@ -140,8 +140,8 @@ def seed_scenario() -> Scenario:
 
 
 def ate(means: np.ndarray, truth: np.ndarray) -> float:
-    k = len(means)
-    return float(np.sqrt(np.mean(np.sum((means[:, :2] - truth[:k, :2]) ** 2, axis=1))))
+    """ATE RMSE of the first ``len(means)`` steps (a benchmark may run fewer than all)."""
+    return metrics.rmse(metrics.ate(means, truth[: len(means)]))
 
 
 # -- the implementations: (scenario, N, seed, steps) -> (means (steps, >=2), filter seconds) ---

@@ -14,12 +14,15 @@ Recommended import: ``from eval import metrics``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from datasets.types import Episode
+from models.arrays import FloatArray
 from models.frames import wrap_angle
-
-FloatArray = NDArray[np.float64]
 
 
 def point_to_polyline(points: FloatArray, polyline: FloatArray) -> FloatArray:
@@ -60,9 +63,17 @@ def rmse(errors: FloatArray) -> float:
 
 
 def running_rmse(errors: FloatArray) -> FloatArray:
-    """Eq. (6): ``sqrt(cumsum(e^2) / (t + 1))``."""
+    """Eq. (6), ``sqrt(cumsum(e^2) / (t + 1))``, over the finite errors so far.
+
+    A step without an error (NaN: no truth there) is left out of both sums rather than making
+    every later value NaN; the curve is NaN until the first finite error.
+    """
     e = np.asarray(errors, dtype=np.float64)
-    return np.asarray(np.sqrt(np.cumsum(e * e) / np.arange(1, e.size + 1)))
+    ok = np.isfinite(e)
+    count = np.cumsum(ok)
+    total = np.cumsum(np.where(ok, e * e, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.where(count > 0, np.sqrt(total / np.maximum(count, 1)), np.nan))
 
 
 def ate(estimates: FloatArray, truth: FloatArray) -> FloatArray:
@@ -75,6 +86,27 @@ def ate(estimates: FloatArray, truth: FloatArray) -> FloatArray:
 def heading_error(estimates_yaw: FloatArray, truth_yaw: FloatArray) -> FloatArray:
     """Per-step wrapped heading error (rad)."""
     return np.asarray(np.abs(wrap_angle(np.asarray(estimates_yaw) - np.asarray(truth_yaw))))
+
+
+def chi2_bounds(dof: ArrayLike, level: float = 0.95) -> tuple[FloatArray, FloatArray]:
+    """Two-sided ``level`` bounds of a chi-square with ``dof`` degrees of freedom."""
+    from scipy.stats import chi2
+
+    tail = 0.5 * (1.0 - level)
+    d = np.asarray(dof, dtype=np.float64)
+    return np.asarray(chi2.ppf(tail, d)), np.asarray(chi2.ppf(1.0 - tail, d))
+
+
+def fraction_in_chi2_bounds(values: ArrayLike, dof: ArrayLike, level: float = 0.95) -> float:
+    """Fraction of the finite ``values`` inside their chi-square(``dof``) ``level`` bounds
+    (``level`` itself for a consistent filter); NaN if none is finite."""
+    v = np.asarray(values, dtype=np.float64)
+    d = np.broadcast_to(np.asarray(dof, dtype=np.float64), v.shape)
+    ok = np.isfinite(v)
+    if not np.any(ok):
+        return float("nan")
+    lo, hi = chi2_bounds(d[ok], level)
+    return float(np.mean((v[ok] >= lo) & (v[ok] <= hi)))
 
 
 #: Position covariances with an eigenvalue below this (m^2, a 1 µm standard deviation) are a
@@ -146,3 +178,67 @@ def convergence_time(
         if end - tt[k] >= hold:
             return float(tt[k] - tt[0])
     return float("nan")
+
+
+# -- trajectory metrics by name -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrajectoryMetric:
+    """A scalar metric of ``(T, 3)`` poses on an episode: its reference and its function."""
+
+    description: str
+    needs: str  # "expected_path" or "truth"
+    fn: Callable[[FloatArray, Episode], float]
+
+
+def _path_rmse(poses: FloatArray, ep: Episode) -> float:
+    assert ep.scenario.expected_path is not None
+    return rmse(path_error(poses, ep.scenario.expected_path))
+
+
+def _ate_rmse(poses: FloatArray, ep: Episode) -> float:
+    return rmse(ate(poses, np.asarray(ep.truth)))
+
+
+def _heading_rmse(poses: FloatArray, ep: Episode) -> float:
+    truth = np.asarray(ep.truth)
+    return rmse(heading_error(np.asarray(poses)[:, 2], truth[:, 2]))
+
+
+def _ate_max(poses: FloatArray, ep: Episode) -> float:
+    err = ate(poses, np.asarray(ep.truth))
+    finite = err[np.isfinite(err)]
+    return float(np.max(finite)) if finite.size else float("nan")
+
+
+def _final_ate(poses: FloatArray, ep: Episode) -> float:
+    return float(ate(poses, np.asarray(ep.truth))[-1])
+
+
+#: Every named trajectory metric; the run's metrics.json, the grader's rubric and the benchmark
+#: all compute them here.
+TRAJECTORY_METRICS: dict[str, TrajectoryMetric] = {
+    "path_rmse": TrajectoryMetric(
+        "RMS distance to the expected path (m)", "expected_path", _path_rmse
+    ),
+    "ate_rmse": TrajectoryMetric("RMS position error against ground truth (m)", "truth", _ate_rmse),
+    "heading_rmse": TrajectoryMetric(
+        "RMS heading error against ground truth (rad)", "truth", _heading_rmse
+    ),
+    "ate_max": TrajectoryMetric(
+        "largest position error against ground truth (m)", "truth", _ate_max
+    ),
+    "final_ate": TrajectoryMetric("position error at the last step (m)", "truth", _final_ate),
+}
+
+
+def trajectory_metric(name: str, poses: FloatArray, episode: Episode) -> float | None:
+    """The named metric of ``(T, >=3)`` poses on ``episode``; None where its reference (the
+    expected path or the ground truth) is missing. Unknown names raise ``KeyError``."""
+    spec = TRAJECTORY_METRICS[name]
+    if spec.needs == "truth" and not episode.has_truth:
+        return None
+    if spec.needs == "expected_path" and episode.scenario.expected_path is None:
+        return None
+    return spec.fn(np.asarray(poses, dtype=np.float64), episode)

@@ -42,6 +42,7 @@ import pandas as pd
 import yaml
 
 from datasets.atomic import atomic_write_text
+from eval import metrics
 from eval import report_figures as rf
 from eval.results import METRICS_FILE, STEPS_FILE, is_complete, load_metrics, load_run
 from eval.stats import ci_table, format_ci
@@ -722,16 +723,6 @@ def _configurations(doc: Doc, runs: pd.DataFrame, table: pd.DataFrame) -> None:
     doc.code("\n".join(lines), "sh")
 
 
-def running_rmse(errors: np.ndarray) -> np.ndarray:
-    """Eq. (6) over the finite errors so far (NaN until the first one)."""
-    e = np.asarray(errors, dtype=np.float64)
-    ok = np.isfinite(e)
-    count = np.cumsum(ok)
-    total = np.cumsum(np.where(ok, e * e, 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.asarray(np.where(count > 0, np.sqrt(total / np.maximum(count, 1)), np.nan))
-
-
 def _running_curves(
     runs: pd.DataFrame,
     table: pd.DataFrame,
@@ -749,7 +740,7 @@ def _running_curves(
             series, t = [], None
             for d in sel["run_dir"]:
                 steps = pd.read_csv(base / d / STEPS_FILE, usecols=["t", err_col])
-                series.append(running_rmse(steps[err_col].to_numpy()))
+                series.append(metrics.running_rmse(steps[err_col].to_numpy()))
                 t = steps["t"].to_numpy() if t is None or len(steps) < len(t) else t
             if not series or t is None:
                 continue

@@ -18,9 +18,6 @@ from estimators.run import FilterResult, run_filter
 from eval import interrupt, metrics, wiring
 from eval.results import RunResult, save_run
 
-#: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
-CHI2_2_LO, CHI2_2_HI = 0.0506356, 7.3777589
-
 
 def make_rng(seed: int) -> np.random.Generator:
     """The run's generator: PCG64 seeded through a SeedSequence (same seed, same numbers)."""
@@ -37,13 +34,10 @@ def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
     ok = np.isfinite(fr.nis) & (fr.nis_dof > 0)
     if not np.any(ok):
         return {"nis_mean_per_dof": None, "nis_in_bounds": None}
-    from scipy.stats import chi2
-
     nis, dof = fr.nis[ok], fr.nis_dof[ok]
-    inside = (nis >= chi2.ppf(0.025, dof)) & (nis <= chi2.ppf(0.975, dof))
     return {
         "nis_mean_per_dof": float(np.sum(nis) / np.sum(dof)),
-        "nis_in_bounds": float(np.mean(inside)),
+        "nis_in_bounds": metrics.fraction_in_chi2_bounds(nis, dof),
     }
 
 
@@ -93,14 +87,14 @@ def summarize(
         "measurement": cfg["measurement"]["name"],
         "start": cfg["start"]["kind"],
         "seed": cfg["seed"],
-        "path_rmse": metrics.rmse(path_err) if expected is not None else None,
-        "ate_rmse": metrics.rmse(ate_err) if truth is not None else None,
+        "path_rmse": metrics.trajectory_metric("path_rmse", pose, episode),
+        "ate_rmse": metrics.trajectory_metric("ate_rmse", pose, episode),
         "gps_rmse": (
             metrics.rmse(metrics.ate(pose, episode.gps))
             if episode.gps is not None and np.isfinite(episode.gps).any()
             else None
         ),
-        "heading_rmse": metrics.rmse(head_err) if truth is not None else None,
+        "heading_rmse": metrics.trajectory_metric("heading_rmse", pose, episode),
         "converged_after_s": (
             metrics.convergence_time(ate_err, fr.t) if truth is not None else None
         ),
@@ -111,9 +105,7 @@ def summarize(
         ),
         "nees_mean": float(np.mean(finite_nees)) if finite_nees.size else None,
         "nees_in_bounds": (
-            float(np.mean((finite_nees >= CHI2_2_LO) & (finite_nees <= CHI2_2_HI)))
-            if finite_nees.size
-            else None
+            metrics.fraction_in_chi2_bounds(finite_nees, 2) if finite_nees.size else None
         ),
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
         **_nis_metrics(fr),

@@ -25,10 +25,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from models.angles import circular_weighted_mean, wrapped_residual
+from models.arrays import FloatArray
 from models.errors import ModelError
-from models.frames import wrap_angle
-
-FloatArray = NDArray[np.float64]
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -69,21 +68,11 @@ class StateSpace:
 
     def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
         """``a - b`` with angle dimensions wrapped; broadcasts over leading axes."""
-        r = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-        if self.angle_indices:
-            r = r.copy()
-            idx = list(self.angle_indices)
-            r[..., idx] = wrap_angle(r[..., idx])
-        return r
+        return wrapped_residual(a, b, self.angle_indices)
 
     def weighted_mean(self, states: FloatArray, weights: FloatArray) -> FloatArray:
         """Weighted mean of ``(N, d)`` states (circular mean for angles); weights sum to 1."""
-        x = np.asarray(states, dtype=np.float64)
-        w = np.asarray(weights, dtype=np.float64)
-        mean = w @ x
-        for i in self.angle_indices:
-            mean[i] = np.arctan2(w @ np.sin(x[:, i]), w @ np.cos(x[:, i]))
-        return np.asarray(mean)
+        return circular_weighted_mean(states, weights, self.angle_indices)
 
     def weighted_cov(self, states: FloatArray, weights: FloatArray, mean: FloatArray) -> FloatArray:
         """Weighted covariance of ``(N, d)`` states about ``mean`` (angle residuals wrapped)."""
@@ -196,12 +185,7 @@ class GaussianMeasurementModel:
         raise NotImplementedError
 
     def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
-        r = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-        if self.angle_indices:
-            r = r.copy()
-            idx = list(self.angle_indices)
-            r[..., idx] = wrap_angle(r[..., idx])
-        return r
+        return wrapped_residual(a, b, self.angle_indices)
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         states = np.asarray(states, dtype=np.float64)

@@ -31,15 +31,13 @@ All functions are vectorised: ``yaw`` may be a scalar or an ``(N,)`` array, and 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
+from models.angles import wrap
+from models.arrays import FloatArray
 
-
-def wrap_angle(angle: ArrayLike) -> FloatArray:
-    """Wrap angles to ``[-pi, pi)``."""
-    a = np.asarray(angle, dtype=np.float64)
-    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
+#: Wrap angles to ``[-pi, pi)`` (:func:`models.angles.wrap`, kept here beside the frames).
+wrap_angle = wrap
 
 
 def rotation(yaw: ArrayLike) -> FloatArray:

@@ -39,16 +39,9 @@ from typing import Any
 
 import numpy as np
 
+from models.angles import wrap_fast
 from models.base import POSE_SPACE, FloatArray, StateSpace
 from models.errors import ModelError
-
-_TWO_PI = 2.0 * np.pi
-
-
-def _wrap(a: FloatArray) -> FloatArray:
-    """:func:`models.frames.wrap_angle` to [-pi, pi) through ``floor`` (same values to 1 ulp,
-    about 7x faster than ``%`` on particle arrays; kept local to this model's hot path)."""
-    return np.asarray(a - _TWO_PI * np.floor((a + np.pi) / _TWO_PI))
 
 
 def integrate_segments(
@@ -204,7 +197,7 @@ class UnicycleOdometry:
         out = np.empty_like(states)
         out[:, 0] = states[:, 0] + c * d[:, 0] - s * d[:, 1]
         out[:, 1] = states[:, 1] + s * d[:, 0] + c * d[:, 1]
-        out[:, 2] = _wrap(yaw + d[:, 2])
+        out[:, 2] = wrap_fast(yaw + d[:, 2])
         return out
 
     def sample(

@@ -27,17 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from models.angles import wrap, wrap_fast, wrapped_residual
 from models.base import LOG_2PI, POSE_SPACE, FloatArray, StateSpace
 from models.errors import ModelError
-from models.frames import wrap_angle
-
-_TWO_PI = 2.0 * np.pi
-
-
-def _wrap(a: FloatArray) -> FloatArray:
-    """:func:`models.frames.wrap_angle` to [-pi, pi) through ``floor`` (same values to 1 ulp,
-    about 7x faster than ``%`` on particle arrays; kept local to this model's hot path)."""
-    return np.asarray(a - _TWO_PI * np.floor((a + np.pi) / _TWO_PI))
+from models.robust import mix_outliers
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,9 +109,7 @@ class RangeBearingMeasurement:
         lx, ly = self._one_landmark(row)
         dx = lx - states[:, ix]
         dy = ly - states[:, iy]
-        return np.stack(
-            [np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - states[:, iyaw])], axis=-1
-        )
+        return np.stack([np.hypot(dx, dy), wrap(np.arctan2(dy, dx) - states[:, iyaw])], axis=-1)
 
     def jacobian(self, state: FloatArray, row: FloatArray) -> FloatArray:
         ix, iy, iyaw = self.state_space.pose_indices
@@ -136,10 +127,12 @@ class RangeBearingMeasurement:
         return np.diag([self.sigma_range**2, self.sigma_bearing**2])
 
     def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
-        r = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-        r = r.copy()
-        r[..., 1] = wrap_angle(r[..., 1])
-        return r
+        return wrapped_residual(a, b, self.angle_indices)
+
+    @property
+    def log_outlier_density(self) -> float:
+        """``log u`` of a wrong detection: uniform over ``[0, max_range) x [-pi, pi)``."""
+        return -math.log(2.0 * math.pi * self.max_range)
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         """Robust log-likelihood summed over the ``(K, 3)`` rows, vectorised: ``(N,)``."""
@@ -152,25 +145,10 @@ class RangeBearingMeasurement:
         dx = lm[None, :, 0] - states[:, ix, None]  # (N, K)
         dy = lm[None, :, 1] - states[:, iy, None]
         er = (z[None, :, 1] - np.hypot(dx, dy)) / self.sigma_range
-        eb = _wrap(z[None, :, 2] - np.arctan2(dy, dx) + states[:, iyaw, None])
+        eb = wrap_fast(z[None, :, 2] - np.arctan2(dy, dx) + states[:, iyaw, None])
         eb = eb / self.sigma_bearing
         log_norm = -LOG_2PI - np.log(self.sigma_range * self.sigma_bearing)
         ll = log_norm - 0.5 * (er * er + eb * eb)
         if self.outlier_prob > 0:
-            log_out = np.log(self.outlier_prob) - np.log(self.max_range * 2.0 * np.pi)
-            ll = np.logaddexp(np.log1p(-self.outlier_prob) + ll, log_out)
+            ll = mix_outliers(ll, self.outlier_prob, self.log_outlier_density)
         return np.asarray(np.sum(ll, axis=1))
-
-    def nis(self, row: FloatArray, mean: FloatArray, cov: FloatArray) -> float:
-        """Normalised innovation squared of one row at a Gaussian belief ``(mean, cov)``."""
-        m = np.asarray(mean, dtype=np.float64)
-        h = self.jacobian(m, row)
-        s = h @ np.asarray(cov) @ h.T + self.noise_cov(row)
-        r = self.residual(self.observed(row, m[None])[0], self.predict(m[None], row)[0])
-        return float(r @ np.linalg.solve(s, r))
-
-    def gate(self, rows: FloatArray, mean: FloatArray, cov: FloatArray) -> FloatArray:
-        """The rows whose NIS at ``(mean, cov)`` is inside ``gate_nis`` (Kalman filters)."""
-        z = np.atleast_2d(np.asarray(rows, dtype=np.float64))
-        keep = [self.nis(row, mean, cov) <= self.gate_nis for row in z]
-        return z[np.asarray(keep, dtype=bool)] if z.shape[0] else z

@@ -32,6 +32,21 @@ from models.base import FloatArray, MeasurementModel
 from models.errors import ModelError
 
 
+def mix_outliers(
+    log_likelihood: FloatArray, outlier_prob: float, log_outlier_density: float
+) -> FloatArray:
+    """``log((1 - eps) p + eps u)`` from ``log p`` (any shape), ``eps`` and ``log u``.
+
+    The one implementation of the outlier mixture (the ``p_rand`` term of the beam model); NaN
+    log-likelihoods count as impossible under the base model, so only the outlier term is left.
+    """
+    ll = np.asarray(log_likelihood, dtype=np.float64)
+    ll = np.where(np.isnan(ll), -np.inf, ll)
+    return np.asarray(
+        np.logaddexp(math.log1p(-outlier_prob) + ll, math.log(outlier_prob) + log_outlier_density)
+    )
+
+
 def ball_volume(dim: int, radius: float) -> float:
     """Volume of a ``dim``-dimensional ball of ``radius`` (``pi r^2`` for ``dim = 2``)."""
     return float(math.pi ** (dim / 2) * radius**dim / math.gamma(dim / 2 + 1))
@@ -74,6 +89,13 @@ class RobustMeasurement:
             raise ModelError(f"likelihood.outlier_radius must be > 0, got {self.outlier_radius}")
         if not (np.isfinite(self.dof) and self.dof > 0):
             raise ModelError(f"likelihood.dof must be > 0, got {self.dof}")
+        own = float(getattr(self.base, "outlier_prob", 0.0) or 0.0)
+        if self.kind == "mixture" and own > 0:
+            raise ModelError(
+                f"the measurement model already mixes in outliers (measurement.outlier_prob="
+                f"{own}); use likelihood=gaussian, or measurement.outlier_prob=0 with "
+                "likelihood=mixture"
+            )
 
     # -- the base model's geometry ------------------------------------------------------------
 
@@ -103,7 +125,15 @@ class RobustMeasurement:
 
     @property
     def log_outlier_density(self) -> float:
-        """``log u``: the uniform density of a wrong detection."""
+        """``log u``: the uniform density of a wrong detection.
+
+        A base model that declares its own outlier density (``log_outlier_density``, e.g.
+        range-bearing's uniform over ``[0, max_range) x [-pi, pi)``) keeps it; otherwise it is
+        uniform over a ball of ``outlier_radius`` in the measurement space.
+        """
+        own = getattr(self.base, "log_outlier_density", None)
+        if own is not None:
+            return float(own)
         return -math.log(ball_volume(self.dim, self.outlier_radius))
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
@@ -112,11 +142,7 @@ class RobustMeasurement:
         for row in np.atleast_2d(np.asarray(rows, dtype=np.float64)):
             if self.kind == "mixture":
                 ll = self.base.log_likelihood(row[None, :], states)
-                ll = np.where(np.isnan(ll), -np.inf, ll)
-                total += np.logaddexp(
-                    math.log1p(-self.outlier_prob) + ll,
-                    math.log(self.outlier_prob) + self.log_outlier_density,
-                )
+                total += mix_outliers(ll, self.outlier_prob, self.log_outlier_density)
             else:
                 total += self._student_t(row, states)
         return total

@@ -256,12 +256,13 @@ def test_ellipse_scale_is_round_and_only_magnifies_small_ellipses() -> None:
 
 
 def test_nees_bounds_are_the_chi2_quantiles() -> None:
-    from scipy.stats import chi2
-
-    from eval.runner import CHI2_2_HI, CHI2_2_LO
-
-    assert chi2.ppf(0.025, 2) == pytest.approx(CHI2_2_LO, rel=1e-6)
-    assert chi2.ppf(0.975, 2) == pytest.approx(CHI2_2_HI, rel=1e-6)
+    # Tabulated two-sided 95 % bounds of chi-square(2): -2 ln(0.975) and -2 ln(0.025).
+    lo, hi = metrics.chi2_bounds(2)
+    assert float(lo) == pytest.approx(-2 * np.log(0.975), rel=1e-9)
+    assert float(hi) == pytest.approx(-2 * np.log(0.025), rel=1e-9)
+    # Inside means within both bounds, inclusive; non-finite values are left out.
+    v = np.array([0.0, float(lo), 1.0, float(hi), 8.0, np.nan])
+    assert metrics.fraction_in_chi2_bounds(v, 2) == pytest.approx(3 / 5)
 
 
 @pytest.mark.parametrize("cls", KALMAN)
@@ -298,9 +299,7 @@ def test_filter_on_its_own_model_is_consistent(cls: type) -> None:
         rng=make_rng(0),
     )
     nees = metrics.position_nees(fr.means, fr.covs, truth)[100:]
-    from eval.runner import CHI2_2_HI, CHI2_2_LO
-
-    inside = np.mean((nees >= CHI2_2_LO) & (nees <= CHI2_2_HI))
+    inside = metrics.fraction_in_chi2_bounds(nees, 2)
     assert 1.6 < np.mean(nees) < 2.5, np.mean(nees)
     assert 0.9 < inside < 0.99, inside
 

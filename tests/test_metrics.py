@@ -69,3 +69,56 @@ def test_position_nees_undefined_for_a_point_mass() -> None:
     nees = metrics.position_nees(est, cov, truth)
     assert np.isnan(nees[0]) and np.isnan(nees[1])
     assert nees[2] == pytest.approx(1.0)
+
+
+def test_running_rmse_leaves_out_missing_errors() -> None:
+    # One step without truth (NaN) used to make every later value NaN in steps.csv while the
+    # report's curve skipped it; now both use this NaN-tolerant form: eq. (6) over the finite
+    # errors so far, NaN until the first one.
+    r = metrics.running_rmse(np.array([np.nan, 3.0, np.nan, 4.0]))
+    assert np.isnan(r[0])
+    np.testing.assert_allclose(r[1:], [3.0, 3.0, np.sqrt(12.5)])
+
+
+def test_trajectory_metrics_by_name_on_a_hand_case() -> None:
+    from datasets.types import Episode, Scenario
+
+    n = 3
+    truth = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 3.0]])
+    scen = Scenario(
+        landmarks=np.zeros((1, 2)),
+        expected_path=np.array([[0.0, 0.0], [10.0, 0.0]]),
+        start_pose=np.zeros(3),
+    )
+    ep = Episode(
+        name="hand",
+        source="hand",
+        t=np.arange(n, dtype=float),
+        dt=np.ones(n),
+        controls=[np.zeros(3)] * n,
+        measurements=[np.zeros((0, 2))] * n,
+        scenario=scen,
+        truth=truth,
+    )
+    poses = np.array([[0.0, 3.0, 0.0], [1.0, 0.0, 0.5], [2.0, -4.0, -3.0]])
+    # Errors: path 3, 0, 4; position 3, 0, 4; heading 0, 0.5, 2 pi - 6.
+    assert metrics.trajectory_metric("path_rmse", poses, ep) == pytest.approx(np.sqrt(25 / 3))
+    assert metrics.trajectory_metric("ate_rmse", poses, ep) == pytest.approx(np.sqrt(25 / 3))
+    assert metrics.trajectory_metric("ate_max", poses, ep) == pytest.approx(4.0)
+    assert metrics.trajectory_metric("final_ate", poses, ep) == pytest.approx(4.0)
+    head = np.sqrt((0.25 + (2 * np.pi - 6.0) ** 2) / 3)
+    assert metrics.trajectory_metric("heading_rmse", poses, ep) == pytest.approx(head)
+    no_ref = Episode(
+        **{
+            **ep.__dict__,
+            "truth": None,
+            "scenario": Scenario(landmarks=np.zeros((1, 2)), start_pose=np.zeros(3)),
+        }
+    )
+    assert all(
+        metrics.trajectory_metric(k, poses, no_ref) is None for k in metrics.TRAJECTORY_METRICS
+    )
+    # The grader scores with the same functions.
+    from eval.grading.grader import metric_value
+
+    assert metric_value("ate_max", poses, ep) == metrics.trajectory_metric("ate_max", poses, ep)

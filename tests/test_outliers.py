@@ -200,3 +200,28 @@ def test_missed_detections_never_reach_any_estimator() -> None:
     assert [m.shape for m in rec.seen] == [(1, 2), (0, 2), (0, 2), (2, 2)]
     np.testing.assert_array_equal(rec.seen[3], [[1.0, 2.0], [4.0, 5.0]])
     assert fr.updated.tolist() == [True, False, False, True]
+
+
+def test_one_outlier_mixture_for_every_model() -> None:
+    import math
+
+    from models.range_bearing import RangeBearingMeasurement
+    from models.robust import RobustMeasurement, mix_outliers
+
+    # log((1 - eps) p + eps u), hand-computed for p = e^-2, eps = 0.1, u = 1/20.
+    got = mix_outliers(np.array([-2.0, np.nan]), 0.1, -math.log(20.0))
+    assert got[0] == pytest.approx(math.log(0.9 * math.exp(-2.0) + 0.1 / 20.0))
+    assert got[1] == pytest.approx(math.log(0.1 / 20.0))  # NaN: only the outlier term is left
+    lm = np.array([[3.0, 4.0]])
+    own = RangeBearingMeasurement(landmarks=lm, outlier_prob=0.01)
+    # Wrapping a model that already mixes would mix twice: refused in one line.
+    with pytest.raises(ModelError, match="already mixes in outliers"):
+        RobustMeasurement(base=own, kind="mixture", outlier_prob=0.01)
+    # The wrapper around the plain model gives the model's own mixture, with its own support.
+    plain = RangeBearingMeasurement(landmarks=lm, outlier_prob=0.0)
+    wrapped = RobustMeasurement(base=plain, kind="mixture", outlier_prob=0.01)
+    rows = np.array([[0.0, 5.0, np.arctan2(4, 3)], [0.0, 1.0, -0.5]])
+    states = np.array([[0.0, 0.0, 0.0], [0.2, -0.1, 0.05]])
+    np.testing.assert_allclose(
+        wrapped.log_likelihood(rows, states), own.log_likelihood(rows, states), rtol=1e-12
+    )

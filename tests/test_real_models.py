@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from estimators import gaussian
 from models.base import GaussianMeasurementModel
 from models.errors import ModelError
 from models.odometry import UnicycleOdometry, integrate_segments
@@ -219,8 +220,10 @@ def test_robust_likelihood_caps_an_outlier() -> None:
 def test_gate_rejects_the_outlier_for_kalman_filters() -> None:
     m = RangeBearingMeasurement(landmarks=LANDMARKS)
     rows = np.array([[0.0, 5.02, np.arctan2(4, 3) + 0.01], [0.0, 1.0, -0.5]])
-    kept = m.gate(rows, np.zeros(3), np.diag([0.01, 0.01, 0.001]))
-    np.testing.assert_allclose(kept, rows[:1])
-    assert m.nis(rows[0], np.zeros(3), np.zeros((3, 3))) == pytest.approx(
+    p = np.diag([0.01, 0.01, 0.001])
+    kept = [row for row in rows if gaussian.within_gate(m, row, np.zeros(3), p)]
+    np.testing.assert_allclose(np.array(kept), rows[:1])
+    # With no state uncertainty the NIS is the measurement residual over its own noise.
+    assert gaussian.linearised_nis(m, rows[0], np.zeros(3), np.zeros((3, 3))) == pytest.approx(
         (0.02 / 0.15) ** 2 + (0.01 / 0.05) ** 2, rel=1e-6
     )

@@ -199,7 +199,8 @@ def test_identical_seeds_show_one_value_not_a_zero_width_interval() -> None:
 
 
 def test_running_rmse_skips_missing_errors_and_primary_metric() -> None:
-    from eval.report import primary_metric, running_rmse
+    from eval.metrics import running_rmse
+    from eval.report import primary_metric
 
     r = running_rmse(np.array([np.nan, 3.0, np.nan, 4.0]))
     assert np.isnan(r[0])

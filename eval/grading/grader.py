@@ -67,24 +67,11 @@ def check_rubric(rubric: Rubric) -> None:
 
 
 def metric_value(name: str, poses: np.ndarray, episode: Episode) -> float:
-    """The rubric metric ``name`` of ``(T, 3)`` reported poses on ``episode``."""
-    if name == "path_rmse":
-        path = episode.scenario.expected_path
-        assert path is not None  # checked by episode_for
-        return metrics.rmse(metrics.path_error(poses, path))
-    truth = episode.truth
-    assert truth is not None
-    if name == "heading_rmse":
-        return metrics.rmse(metrics.heading_error(poses[:, 2], truth[:, 2]))
-    err = metrics.ate(poses, truth)
-    if name == "ate_rmse":
-        return metrics.rmse(err)
-    finite = err[np.isfinite(err)]
-    if name == "ate_max":
-        return float(np.max(finite)) if finite.size else float("nan")
-    if name == "final_ate":
-        return float(err[-1])
-    raise GradingError(f"unknown metric {name!r}")  # pragma: no cover - validated by the rubric
+    """The rubric metric ``name`` of ``(T, 3)`` reported poses on ``episode``
+    (:data:`eval.metrics.TRAJECTORY_METRICS`; the rubric checked the name and the episode)."""
+    value = metrics.trajectory_metric(name, poses, episode)
+    assert value is not None  # episode_for checked the test's dataset has the reference
+    return value
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -41,20 +41,15 @@ from typing import Any
 import yaml
 
 from eval.grading import GradingError
+from eval.metrics import TRAJECTORY_METRICS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: Where named rubrics live: ``rubric=default`` is ``configs/grading/default.yaml``.
 RUBRIC_DIR = REPO_ROOT / "configs" / "grading"
 
 #: Metrics a test can score on (all: lower is better; metres or radians).
-METRICS = {
-    "path_rmse": "RMSE of the distance to the expected path (m)",
-    "ate_rmse": "RMSE of the position error against ground truth (m)",
-    "heading_rmse": "RMSE of the wrapped heading error against ground truth (rad)",
-    "ate_max": "largest position error against ground truth (m)",
-    "final_ate": "position error at the last step (m)",
-}
-TRUTH_METRICS = {"ate_rmse", "heading_rmse", "ate_max", "final_ate"}
+METRICS = {name: m.description for name, m in TRAJECTORY_METRICS.items()}
+TRUTH_METRICS = {name for name, m in TRAJECTORY_METRICS.items() if m.needs == "truth"}
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 
 TEST_KEYS = {
