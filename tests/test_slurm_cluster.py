@@ -119,7 +119,7 @@ RUBRIC = {
     "tests": [
         {
             "name": "short run",
-            "dataset": {"name": "sim", "seed": 31, "n_steps": 200},
+            "dataset": {"name": "sim", "seed": 31, "n_steps": 300},
             "metric": "ate_rmse",
             "full_credit": 0.3,
             "zero_credit": 1.5,

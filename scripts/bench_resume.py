@@ -1,0 +1,65 @@
+"""Time repeating a finished sweep: the README's 140-run Fig. 6 study.
+
+    python scripts/bench_resume.py [--sweep-dir outputs/sweeps/fig6] [--repeats 3]
+
+Runs the sweep once (it completes whatever is missing; the first time, all 140 runs), then
+repeats the identical command ``--repeats`` times, each of which finds every run finished and
+the report up to date. Prints the wall time of each repeat and the median. The command is the
+README's, with the joblib launcher on 2 workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+FIG6 = [
+    "hydra/launcher=joblib",
+    "hydra.launcher.n_jobs=2",
+    "particles=10,20,50,100,200,500,1000",
+    "start=known,unknown",
+    "seed=range(10)",
+    "output.plots=false",
+]
+
+
+def sweep(sweep_dir: Path) -> tuple[float, str]:
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-m", "eval", "-m", *FIG6, f"hydra.sweep.dir={sweep_dir}"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    took = time.perf_counter() - t0
+    if proc.returncode != 0:
+        sys.exit(f"the sweep failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    summary = next((ln for ln in proc.stdout.splitlines() if ln.startswith("sweep: ")), "")
+    return took, summary
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sweep-dir", type=Path, default=REPO / "outputs" / "sweeps" / "fig6")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    first, summary = sweep(args.sweep_dir)
+    print(f"first (completes the sweep): {first:.2f} s  [{summary}]")
+    times = []
+    for i in range(args.repeats):
+        took, summary = sweep(args.sweep_dir)
+        times.append(took)
+        print(f"repeat {i + 1}: {took:.2f} s  [{summary}]")
+    print(f"median repeat of the finished 140-run sweep: {statistics.median(times):.2f} s")
+
+
+if __name__ == "__main__":
+    main()
