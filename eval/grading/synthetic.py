@@ -21,7 +21,7 @@ SIGMA_YAWS = ("0.012", "0.018", "0.024", "0.03", "0.04")
 RESAMPLERS = ("multinomial", "systematic", "stratified", "residual")
 EXTRACTORS = ("max_weight", "mean")
 
-_BROKEN = '''
+_BROKEN = """
 
 _make = make_estimator
 
@@ -39,7 +39,7 @@ def make_estimator(context: SubmissionContext) -> Estimator:  # noqa: F811
 
     est.step = step  # type: ignore[method-assign]
     return est
-'''
+"""
 
 
 def variant_source(index: int, *, broken: bool = False) -> str:
