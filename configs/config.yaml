@@ -34,7 +34,7 @@ output:
 
 hydra:
   run:
-    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${estimator.name}
+    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${oc.select:estimator.name,run}
   sweep:
     # Name the sweep (hydra.sweep.dir=outputs/sweeps/NAME) to resume it by repeating the command.
     dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}

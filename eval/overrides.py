@@ -154,9 +154,12 @@ def replace_targets(overrides: Sequence[str], groups: Iterable[str]) -> list[str
     return out
 
 
-def _sweep_variants(overrides: list[str]) -> list[list[str]]:
-    """One plain command line per value of every sweep override (the others at their first)."""
+def _sweep_variants(overrides: list[str], groups: Iterable[str] = ()) -> list[list[str]]:
+    """Plain command lines that cover a sweep: one per option of every swept config group (the
+    others at their first value); a swept key is composed with its first value only (each
+    job's value is checked when its run starts), so a 10,000-value sweep costs one compose."""
     parsed = _parse(overrides)
+    groups = set(groups)
     firsts: list[str] = []
     values: list[list[str]] = []
     from hydra.core.override_parser.types import ValueType
@@ -164,7 +167,9 @@ def _sweep_variants(overrides: list[str]) -> list[list[str]]:
     for text, o in zip(overrides, parsed, strict=True):
         if o.is_sweep_override() and o.value_type != ValueType.GLOB_CHOICE_SWEEP:
             key = o.get_key_element()
-            vals = [f"{key}={v}" for v in o.sweep_string_iterator()]
+            is_group = o.key_or_group in groups or "/" in o.key_or_group
+            swept = o.sweep_string_iterator() if is_group else iter(o.sweep_string_iterator())
+            vals = [f"{key}={v}" for v in swept] if is_group else [f"{key}={next(swept)}"]
             values.append(vals or [text])
         elif o.is_sweep_override():
             values.append([])  # glob sweeps: left to Hydra
@@ -325,7 +330,7 @@ def check_overrides(
                 raise OverrideError(f"config: {first_line(exc)}") from None
             comp.extra += [o for o in cmd.overrides if o.lstrip("+").startswith("hydra.searchpath")]
             overrides = replace_targets(cmd.overrides, _user_groups(base))
-            for variant in _sweep_variants(overrides) if overrides else []:
+            for variant in _sweep_variants(overrides, _user_groups(base)) if overrides else []:
                 try:
                     comp.compose(variant)
                 except OverrideError:

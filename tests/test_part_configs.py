@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import inspect
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -88,3 +89,34 @@ def test_model_kinds_are_read_from_the_models() -> None:
     assert kinds["unicycle"] == kinds["range_bearing"] == "odometry_range_bearing"
     assert {"pf"} <= wiring.PARTICLE_ESTIMATORS
     assert not wiring.PARTICLE_ESTIMATORS & {"ekf", "ukf"}
+
+
+def test_a_new_resampler_is_one_function_and_one_yaml_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No registry to edit: the function in the user's module, the option in their folder."""
+    from eval import api
+
+    (tmp_path / "my_resampling.py").write_text(
+        "import numpy as np\n"
+        "CALLS = []\n"
+        "def keep_best_half(rng, weights, num_samples):\n"
+        "    CALLS.append(num_samples)\n"
+        "    best = np.argsort(weights)[::-1][: max(1, num_samples // 2)]\n"
+        "    return np.resize(best, num_samples).astype(np.int64)\n"
+    )
+    (tmp_path / "conf" / "resampler").mkdir(parents=True)
+    (tmp_path / "conf" / "resampler" / "best_half.yaml").write_text(
+        "_target_: my_resampling.keep_best_half\nname: best_half\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = api.run(
+        ["resampler=best_half", "particles=40", "dataset=sim", "dataset.n_steps=300"],
+        config_dir=tmp_path / "conf",
+    )
+    import my_resampling  # type: ignore[import-not-found]
+
+    assert out.metrics["resampler"] == "best_half"
+    assert out.metrics["pf_path"] == "numpy"  # no kernel for a user's function
+    assert my_resampling.CALLS and set(my_resampling.CALLS) == {40}
+    assert int(out.steps["resampled"].sum()) == len(my_resampling.CALLS)
