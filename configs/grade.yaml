@@ -7,6 +7,7 @@ rubric: default      # a rubric name in configs/grading/ or a path to a rubric Y
 visible_only: null   # run only the rubric's visible tests; null: yes for submission=, no for submissions=
 out: null            # output folder; null: outputs/grading/<time> (set by the command)
 child_user: null     # run submissions as this user (e.g. nobody; the grader must be root)
+regrade: changed     # class: skip students whose submission, rubric and project are unchanged; all: regrade everyone
 student_index: null  # internal: which student a job of the class sweep grades
 
 hydra:

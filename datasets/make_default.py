@@ -1,8 +1,9 @@
 """Regenerate the bundled default dataset: ``python -m datasets.make_default``.
 
 Writes ``datasets/data/sim_default.csv`` (and its sidecar YAML) from the seed-scenario simulator
-with its default settings and seed 0. The file is committed so that ``python -m eval`` runs on
-a fresh clone with no data to fetch; this script documents exactly how it was made.
+with the lab's scripted run (``profile="fixed"``, the fixed layout) and seed 0. The file is
+committed so that ``python -m eval`` runs on a fresh clone with no data to fetch; this script
+documents exactly how it was made.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from datasets.simulate import SimConfig, simulate_table
 
 
 def main() -> None:
-    data, scenario = simulate_table(SimConfig(), seed=0)
+    data, scenario = simulate_table(SimConfig(profile="fixed"), seed=0)
     write_csv(DEFAULT_DATASET, data, scenario)
     print(f"wrote {DEFAULT_DATASET} ({len(data['t'])} rows)")
 

@@ -9,13 +9,16 @@ Instructor, every student of a folder, in parallel with a Hydra launcher::
     python -m eval.grade submissions=DIR rubric=RUBRIC hydra/launcher=joblib
     python -m eval.grade submissions=DIR rubric=RUBRIC hydra/launcher=submitit_slurm
 
-In class mode the command lists the students (sorted; one ``.py`` file or one subfolder each)
-and runs a Hydra **multirun** over ``student_index=range(0, N)``, so each student is one Hydra
-job and any launcher plugin (joblib locally, submitit on SLURM) spreads them out; when the
-jobs are done it gathers every ``students/<id>/results.json`` into ``grades.csv`` and the class
-report. Exit codes: 0 graded (whatever the students' code did); 1 some grading jobs died
-(their students are marked ``missing_results`` and the class outputs are still written); 2 bad
-input (rubric, folder, option; one line on stderr); 130 interrupted.
+In class mode the command lists the students (sorted; one ``.py`` file, ``.ipynb`` notebook or
+subfolder each; any other file is a student graded ``unsupported_file``) and runs a Hydra
+**multirun** over their ``student_index``, so each student is one Hydra job and any launcher
+plugin (joblib locally, submitit on SLURM) spreads them out; when the jobs are done it gathers
+every ``students/<id>/results.json`` into ``grades.csv`` and the class report. Run again into
+the same ``out=``, it skips every student whose submission, rubric and project are unchanged
+(:mod:`eval.grading.regrade`); ``regrade=all`` grades everyone again. Exit codes: 0 graded
+(whatever the students' code did); 1 some grading jobs died (their students are marked
+``missing_results`` and the class outputs are still written); 2 bad input (rubric, folder,
+option; one line on stderr); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -38,7 +41,10 @@ OUR_KEYS = (
     "out",
     "student_index",
     "child_user",
+    "regrade",
 )
+#: Options that decide where and whom to grade, not how: not part of a grading key.
+NOT_GRADING = ("out", "submission", "submissions", "student_index", "regrade")
 
 
 def _scan(argv: list[str]) -> dict[str, str]:
@@ -72,7 +78,9 @@ def _truthy(value: Any) -> bool | None:
 @hydra.main(config_path="../configs", config_name="grade", version_base="1.3")
 def grade_job(cfg: DictConfig) -> float:
     """One Hydra job: grade one submission (``submission=``) or student ``student_index``."""
-    from eval.grading.grader import find_submission, find_submissions, grade_submission
+    from eval.grading import regrade
+    from eval.grading.grader import grade_submission
+    from eval.grading.intake import list_students, prepare, student_id
     from eval.grading.rubric import load_rubric
 
     plain = OmegaConf.to_container(cfg, resolve=True)
@@ -86,13 +94,15 @@ def grade_job(cfg: DictConfig) -> float:
         if visible is None or visible:
             rubric = rubric.visible_only()
         entry = Path(str(plain["submission"]))
-        sub, problem = find_submission(entry)
+        prep = prepare(entry, out)
         result = grade_submission(
-            sub,
+            prep.path,
             rubric,
             out,
-            student=entry.stem if entry.is_file() else entry.name,
-            problem=problem,
+            student=student_id(entry),
+            problem=prep.problem,
+            problem_status=prep.status,
+            notes=prep.notes,
             child_user=user,
         )
         from eval.grading.gradescope import summary_text
@@ -102,13 +112,21 @@ def grade_job(cfg: DictConfig) -> float:
         return result.score
     if _truthy(plain.get("visible_only")):
         rubric = rubric.visible_only()
-    students = find_submissions(Path(str(plain["submissions"])))
+    students = list_students(Path(str(plain["submissions"])))
     sid, entry = students[int(index)]
-    sub, problem = find_submission(entry)
     target = out / "students" / sid
+    regrade.clear_key(target)
     try:
+        prep = prepare(entry, target)
         result = grade_submission(
-            sub, rubric, target, student=sid, problem=problem, child_user=user
+            prep.path,
+            rubric,
+            target,
+            student=sid,
+            problem=prep.problem,
+            problem_status=prep.status,
+            notes=prep.notes,
+            child_user=user,
         )
     except Exception as exc:  # a harness bug must not cost the other students their grades
         result = grade_submission(
@@ -118,13 +136,30 @@ def grade_job(cfg: DictConfig) -> float:
             student=sid,
             problem=f"internal grading error ({type(exc).__name__}: {exc}); tell the instructor",
         )
+    else:
+        key = regrade.planned_key(out, sid)
+        if key is not None:
+            regrade.write_key(target, key)
     print(f"{sid}: {result.score:g} / {result.max_score:g}")
     return result.score
 
 
+def _grading_options(args: list[str]) -> dict[str, str]:
+    """The options that change how a student is graded: every top-level key of the grading
+    config (its default or its override on the command line), except where and whom."""
+    defaults = OmegaConf.load(Path(__file__).resolve().parents[1] / "configs" / "grade.yaml")
+    options = {str(k): str(v) for k, v in defaults.items() if k != "hydra"}
+    for tok in args:
+        if "=" in tok and not tok.startswith(("-", "hydra", "+hydra", "~")):
+            key, value = tok.split("=", 1)
+            options[key.lstrip("+")] = value.strip("'\"")
+    return {k: v for k, v in sorted(options.items()) if k not in NOT_GRADING}
+
+
 def main(argv: list[str] | None = None) -> int:
-    from eval.grading import GradingError
-    from eval.grading.grader import check_child_user, check_rubric, find_submissions
+    from eval.grading import GradingError, regrade
+    from eval.grading.grader import check_child_user, check_rubric
+    from eval.grading.intake import list_students
     from eval.grading.rubric import load_rubric
 
     args = list(sys.argv[1:] if argv is None else argv)
@@ -141,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
             )
         if "student_index" in opts:
             raise GradingError("student_index is set by the command itself; do not pass it")
+        mode = opts.get("regrade", "changed")
+        if mode not in regrade.MODES:
+            raise GradingError(f"regrade must be one of {', '.join(regrade.MODES)}, got {mode!r}")
+        if "regrade" in opts and "submission" in opts:
+            raise GradingError("regrade= applies to a class (submissions=DIR), not submission=")
         rubric = load_rubric(opts.get("rubric", "default"))
         visible = _truthy(opts.get("visible_only"))
         if "submission" in opts:
@@ -162,19 +202,35 @@ def main(argv: list[str] | None = None) -> int:
             sys.argv = [sys.argv[0], *extra, f"out={out}"]
             grade_job()
             return 0
-        students = find_submissions(Path(opts["submissions"]))
+        students = list_students(Path(opts["submissions"]))
+        options = _grading_options(extra)
+        keys = {sid: regrade.grading_key(entry, rubric, options) for sid, entry in students}
+        todo = [
+            i
+            for i, (sid, _) in enumerate(students)
+            if mode == "all" or not regrade.is_current(out / "students" / sid, keys[sid])
+        ]
+        regrade.write_plan(out, {students[i][0]: keys[students[i][0]] for i in todo})
+        skipped = len(students) - len(todo)
+        if skipped:
+            print(
+                f"{skipped} of {len(students)} student(s) unchanged since their last grading "
+                f"in {out} (submission, rubric and project): not graded again (regrade=all "
+                "grades them again)"
+            )
         sys.argv = [
             sys.argv[0],
             "-m",
             *extra,
             f"out={out}",
-            f"student_index=range(0,{len(students)})",
+            f"student_index={','.join(map(str, todo))}",
         ]
         from eval.grading.classreport import class_summary, write_class_outputs
 
         failed = ""
         try:
-            grade_job()
+            if todo:
+                grade_job()
         except SystemExit as exc:  # Hydra reports a failed job or launcher and exits
             if exc.code not in (0, None):
                 failed = f"the multirun exited with code {exc.code}"

@@ -33,7 +33,7 @@ def test_default_dataset_loads_with_truth() -> None:
 
 
 def test_default_dataset_is_what_the_simulator_makes(tmp_path: Path) -> None:
-    data, scenario = simulate_table(SimConfig(), seed=0)
+    data, scenario = simulate_table(SimConfig(profile="fixed"), seed=0)
     write_csv(tmp_path / "again.csv", data, scenario)
     assert (tmp_path / "again.csv").read_text() == DEFAULT_DATASET.read_text()
 
@@ -47,7 +47,7 @@ def test_simulator_is_deterministic_and_seeded() -> None:
 
 
 def test_simulated_truth_drives_the_square() -> None:
-    ep = simulate_episode(SimConfig(), seed=0)
+    ep = simulate_episode(SimConfig(profile="fixed"), seed=0)
     truth = ep.truth
     assert truth is not None
     np.testing.assert_allclose(truth[0], [0, 0, 0], atol=1e-12)

@@ -38,7 +38,9 @@ def _cfg(recovery: str) -> dict[str, object]:
 
 
 def _kidnapped_run(recovery: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    ep = simulate_episode(SimConfig(kidnap_step=KIDNAP_STEP, kidnap_offset=OFFSET), seed=seed)
+    # The lab's scripted run (the bounds below were measured on it), kidnapped.
+    cfg = SimConfig(kidnap_step=KIDNAP_STEP, kidnap_offset=OFFSET, profile="fixed")
+    ep = simulate_episode(cfg, seed=seed)
     assert ep.truth is not None
     est = wiring.build_estimator(_cfg(recovery), ep)
     fr = run_filter(

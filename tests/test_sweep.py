@@ -60,7 +60,8 @@ def config(estimator: str, motion: str, measurement: str, **over: Any) -> dict[s
         "lidar_frame": {"name": "lidar_frame", "sigma": 0.02, "landmark": None},
     }
     cfg: dict[str, Any] = {
-        "dataset": {"name": "sim", "seed": 1, "n_steps": 300},
+        # The lab's scripted run: the accuracy bounds below were set on it.
+        "dataset": {"name": "sim", "seed": 1, "n_steps": 300, "profile": "fixed"},
         "estimator": {"name": estimator},
         "motion": motions[motion],
         "measurement": measurements[measurement],

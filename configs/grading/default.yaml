@@ -41,40 +41,40 @@ tests:
     points: 10
     tags: [public]
   - name: "hidden: new run (ATE)"
-    dataset: {name: sim, seed: 101, n_steps: 800}
+    dataset: {name: sim, seed: 101, n_steps: 800, layout: varied}
     seed: 1
     metric: ate_rmse
-    full_credit: 0.12
-    zero_credit: 0.35
+    full_credit: 0.15
+    zero_credit: 0.40
     points: 17.5
     visibility: after_due_date
     tags: [hidden]
   - name: "hidden: noisy sensors (ATE)"
-    dataset: {name: sim, seed: 102, n_steps: 800, compass_sigma: 0.05, lidar_sigma: 0.03, lidar_miss: 0.2}
+    dataset: {name: sim, seed: 102, n_steps: 800, layout: varied, compass_sigma: 0.05, lidar_sigma: 0.03, lidar_miss: 0.2}
     seed: 2
     metric: ate_rmse
-    full_credit: 0.22
-    zero_credit: 0.45
+    full_credit: 0.25
+    zero_credit: 0.50
     points: 17.5
     visibility: after_due_date
     tags: [hidden, robustness]
   - name: "hidden: noisy sensors, unknown start (ATE)"
-    dataset: {name: sim, seed: 103, n_steps: 800, compass_sigma: 0.05, lidar_sigma: 0.03, lidar_miss: 0.2}
+    dataset: {name: sim, seed: 103, n_steps: 800, layout: varied, compass_sigma: 0.05, lidar_sigma: 0.03, lidar_miss: 0.2}
     start: unknown
     seed: 3
     metric: ate_rmse
-    full_credit: 0.22
-    zero_credit: 0.45
+    full_credit: 0.25
+    zero_credit: 0.50
     points: 17.5
     visibility: after_due_date
     tags: [hidden, robustness]
   - name: "hidden: small budget, 100 particles (ATE)"
-    dataset: {name: sim, seed: 104, n_steps: 800}
+    dataset: {name: sim, seed: 104, n_steps: 800, layout: varied}
     particles: 100
     seed: 4
     metric: ate_rmse
-    full_credit: 0.15
-    zero_credit: 0.45
+    full_credit: 0.18
+    zero_credit: 0.50
     points: 17.5
     visibility: after_due_date
     tags: [hidden, budget]

@@ -28,6 +28,7 @@ from eval.grading.rubric import Rubric, load_rubric
 
 GRADES_FILE = "grades.csv"
 STUDENTS_FILE = "students.csv"
+LEADERBOARD_FILE = "leaderboard.csv"
 REPORT_FILE = "report.md"
 HTML_FILE = "report.html"
 FIGURES = ("score_distribution.png", "pass_rates.png", "metric_distribution.png")
@@ -116,6 +117,38 @@ def students_frame(grades: pd.DataFrame) -> pd.DataFrame:
     )
     frame["percent"] = (100.0 * frame["score"] / frame["max_score"]).round(2)
     return frame.reset_index()[["student", "score", "max_score", "percent", "faults"]]
+
+
+def leaderboard_frame(out: Path, rubric: Rubric, students: pd.DataFrame) -> pd.DataFrame:
+    """The class leaderboard: one row per student, ranked by the rubric's leaderboard columns
+    (the first decides, the next break ties; ``n/a`` ranks last), read from each student's
+    ``results.json``. Without a leaderboard in the rubric: ranked by total score."""
+    entries = rubric.leaderboard
+    rows = []
+    for rec in students.to_dict("records"):
+        sid = str(rec["student"])
+        row: dict[str, Any] = {"student": sid}
+        if entries:
+            try:
+                doc = json.loads((out / "students" / sid / RESULTS_FILE).read_text())
+                board = {e["name"]: e["value"] for e in doc.get("leaderboard", [])}
+            except (OSError, ValueError, KeyError, TypeError):
+                board = {}
+            for e in entries:
+                v = board.get(e.name, "n/a")
+                row[e.name] = float(v) if isinstance(v, int | float) else np.nan
+        else:
+            row["score"] = float(rec["score"])
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    cols = [e.name for e in entries] or ["score"]
+    ascending = [e.order == "asc" for e in entries] or [False]
+    if len(frame):
+        frame = frame.sort_values(
+            [*cols, "student"], ascending=[*ascending, True], na_position="last", kind="stable"
+        )
+    frame.insert(0, "rank", np.arange(1, len(frame) + 1))
+    return frame.reset_index(drop=True)
 
 
 def per_test_frame(grades: pd.DataFrame) -> pd.DataFrame:
@@ -225,7 +258,11 @@ def _md_table(frame: pd.DataFrame, floatfmt: str = ".3f") -> str:
 
 
 def report_markdown(
-    grades: pd.DataFrame, students: pd.DataFrame, per_test: pd.DataFrame, rubric: Rubric
+    grades: pd.DataFrame,
+    students: pd.DataFrame,
+    per_test: pd.DataFrame,
+    rubric: Rubric,
+    board: pd.DataFrame | None = None,
 ) -> str:
     s = students["score"].to_numpy(dtype=float)
     stats = pd.DataFrame(
@@ -277,6 +314,20 @@ def report_markdown(
         _md_table(fault_table) if len(fault_table) else "No submission faulted on any test.",
         "",
     ]
+    if board is not None:
+        how = (
+            ", ".join(f"{e.name} ({e.order})" for e in rubric.leaderboard)
+            if rubric.leaderboard
+            else "total score (desc)"
+        )
+        parts += [
+            "## Leaderboard",
+            "",
+            f"Ranked by {how}; `n/a`: the test did not run. Also in `{LEADERBOARD_FILE}`.",
+            "",
+            _md_table(board.fillna({c: "n/a" for c in board.columns if c != "rank"}), ".4f"),
+            "",
+        ]
     return "\n".join(parts)
 
 
@@ -286,8 +337,12 @@ def write_class_outputs(out: Path, rubric: Rubric, students: list[str]) -> pd.Da
     grades = grades_frame(out, rubric, students)
     totals = students_frame(grades)
     per_test = per_test_frame(grades)
+    board = leaderboard_frame(out, rubric, totals)
     atomic_write_text(out / GRADES_FILE, grades.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / STUDENTS_FILE, totals.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(
+        out / LEADERBOARD_FILE, board.to_csv(index=False, float_format="%.6g", na_rep="n/a")
+    )
     _figure(
         out / "score_distribution.png",
         lambda ax: plot_score_distribution(ax, totals, rubric.max_score),
@@ -298,12 +353,18 @@ def write_class_outputs(out: Path, rubric: Rubric, students: list[str]) -> pd.Da
         lambda ax: plot_metric_distribution(ax, grades, rubric),
         size=(8.0, 4.5),
     )
-    atomic_write_text(out / REPORT_FILE, report_markdown(grades, totals, per_test, rubric))
-    atomic_write_text(out / HTML_FILE, report_html(out, totals, per_test, rubric))
+    atomic_write_text(out / REPORT_FILE, report_markdown(grades, totals, per_test, rubric, board))
+    atomic_write_text(out / HTML_FILE, report_html(out, totals, per_test, rubric, board))
     return grades
 
 
-def report_html(out: Path, students: pd.DataFrame, per_test: pd.DataFrame, rubric: Rubric) -> str:
+def report_html(
+    out: Path,
+    students: pd.DataFrame,
+    per_test: pd.DataFrame,
+    rubric: Rubric,
+    board: pd.DataFrame | None = None,
+) -> str:
     """A self-contained HTML report: the tables and the figures embedded (no network)."""
     import base64
     import html
@@ -334,6 +395,14 @@ def report_html(out: Path, students: pd.DataFrame, per_test: pd.DataFrame, rubri
             imgs[2],
             "<h2>Students</h2>",
             students.to_html(index=False, float_format=lambda v: f"{v:.2f}"),
+            *(
+                []
+                if board is None
+                else [
+                    "<h2>Leaderboard</h2>",
+                    board.to_html(index=False, na_rep="n/a", float_format=lambda v: f"{v:.4f}"),
+                ]
+            ),
             "</body></html>",
         ]
     )

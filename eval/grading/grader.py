@@ -24,11 +24,10 @@ from datasets.atomic import atomic_write_text
 from datasets.types import Episode
 from eval import metrics
 from eval.grading import GradingError
-from eval.grading.context import SubmissionContext
+from eval.grading.context import SubmissionContext, context_for
 from eval.grading.rubric import TRUTH_METRICS, Rubric, TestSpec
 from eval.grading.sandbox import ChildRun, Limits, run_in_child
 from models.errors import EstimationError
-from models.motion import seed_mean_speed
 
 RESULTS_FILE = "results.json"
 SUMMARY_FILE = "summary.txt"
@@ -46,18 +45,19 @@ def episode_for(test: TestSpec) -> Episode:
             episode = wiring.build_dataset(dict(test.dataset))
         except EstimationError as exc:
             raise GradingError(f"rubric test {test.number} ({test.name!r}): {exc}") from None
-        if test.metric in TRUTH_METRICS and not episode.has_truth:
-            raise GradingError(
-                f"rubric test {test.number} ({test.name!r}): metric {test.metric} needs ground "
-                f"truth, and {episode.source} has none"
-            )
-        if episode.scenario.expected_path is None:
-            raise GradingError(
-                f"rubric test {test.number} ({test.name!r}): grading needs a dataset with an "
-                f"expected path (the seed scenario's); {episode.source} has none"
-            )
         _EPISODES[key] = episode
-    return _EPISODES[key]
+    episode = _EPISODES[key]
+    if test.metric in TRUTH_METRICS and not episode.has_truth:
+        raise GradingError(
+            f"rubric test {test.number} ({test.name!r}): metric {test.metric} needs ground "
+            f"truth, and {episode.source} has none"
+        )
+    if test.metric == "path_rmse" and episode.scenario.expected_path is None:
+        raise GradingError(
+            f"rubric test {test.number} ({test.name!r}): metric path_rmse needs a dataset "
+            f"with an expected path (the seed scenario's); {episode.source} has none"
+        )
+    return episode
 
 
 def check_rubric(rubric: Rubric) -> None:
@@ -115,6 +115,7 @@ class StudentResult:
     outcomes: tuple[TestOutcome, ...]
     wall_s: float
     problem: str = ""  #: a reason no test could run (no submission file found)
+    notes: tuple[str, ...] = ()  #: what the harness changed (IPython lines of a notebook dropped)
 
     @property
     def score(self) -> float:
@@ -126,20 +127,12 @@ class StudentResult:
 
 
 def make_context(test: TestSpec, episode: Episode) -> SubmissionContext:
-    assert episode.scenario.expected_path is not None  # checked by episode_for
-    return SubmissionContext(
+    return context_for(
+        episode,
         particles=test.particles,
-        dt=float(episode.nominal_dt),
-        n_steps=episode.n_steps,
-        landmarks=episode.scenario.landmarks.copy(),
-        expected_path=episode.scenario.expected_path.copy(),
-        start_pose=episode.scenario.start_pose.copy(),
         start=test.start,
-        mean_speed=seed_mean_speed(
-            episode.scenario.path_length, episode.n_steps, episode.nominal_dt
-        ),
         test_name=test.name,
-        options=dict(test.options),
+        options=test.options,
     )
 
 
@@ -214,12 +207,15 @@ def grade_submission(
     *,
     student: str | None = None,
     problem: str = "",
+    problem_status: str = "import_error",
+    notes: tuple[str, ...] = (),
     child_user: str | None = None,
 ) -> StudentResult:
     """Grade ``submission`` on every test of ``rubric``; write results into ``out_dir``.
 
     ``submission=None`` (with ``problem`` saying why) grades nothing and gives every test
-    zero points with that reason, so a student with a broken upload still gets a results file.
+    zero points with that reason (status ``problem_status``), so a student with a broken upload
+    still gets a results file. ``notes`` are shown to the student with the results.
     ``child_user``: run the submission as this user (see :class:`~eval.grading.sandbox.Limits`).
     """
     from eval.grading.gradescope import results_json, summary_text
@@ -228,7 +224,7 @@ def grade_submission(
     outcomes: list[TestOutcome] = []
     for test in rubric.tests:
         if submission is None:
-            outcomes.append(_missing(test, problem or "no submission"))
+            outcomes.append(_missing(test, problem or "no submission", problem_status))
         else:
             outcomes.append(grade_test(submission, test, rubric, child_user))
     result = StudentResult(
@@ -238,6 +234,7 @@ def grade_submission(
         outcomes=tuple(outcomes),
         wall_s=time.monotonic() - t0,
         problem=problem,
+        notes=tuple(notes),
     )
     if out_dir is not None:
         out = Path(out_dir)
@@ -249,18 +246,18 @@ def grade_submission(
     return result
 
 
-def _missing(test: TestSpec, problem: str) -> TestOutcome:
+def _missing(test: TestSpec, problem: str, status: str = "import_error") -> TestOutcome:
     run = ChildRun(
         poses=np.empty((0, 3)),
         covs=np.empty((0, 2, 2)),
-        status="import_error",
+        status=status,
         reason=problem,
         steps_done=0,
         wall_s=0.0,
     )
     return TestOutcome(
         test=test,
-        status="import_error",
+        status=status,
         reason=problem,
         value=None,
         credit=0.0,
@@ -294,23 +291,8 @@ def find_submission(entry: Path) -> tuple[Path | None, str]:
 
 
 def find_submissions(folder: Path) -> list[tuple[str, Path]]:
-    """``(student id, entry)`` for every student in ``folder``, sorted by id (deterministic).
+    """``(student id, entry)`` for every student in ``folder``, sorted by id: see
+    :func:`eval.grading.intake.list_students` (every file is an entry; hidden names are not)."""
+    from eval.grading.intake import list_students
 
-    One entry per student: a ``.py`` file (id: its stem) or a subfolder (id: its name).
-    Hidden names and ``__pycache__`` are skipped.
-    """
-    if not folder.is_dir():
-        raise GradingError(f"{folder}: no such submissions folder")
-    entries = []
-    for p in sorted(folder.iterdir()):
-        if p.name.startswith((".", "_")):
-            continue
-        if p.is_dir() or p.suffix == ".py":
-            entries.append((p.stem if p.is_file() else p.name, p))
-    ids = [s for s, _ in entries]
-    dup = sorted({s for s in ids if ids.count(s) > 1})
-    if dup:
-        raise GradingError(f"{folder}: two entries for the same student id(s) {dup}")
-    if not entries:
-        raise GradingError(f"{folder}: no submissions (expected .py files or one folder each)")
-    return entries
+    return list_students(folder)

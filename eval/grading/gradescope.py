@@ -136,6 +136,27 @@ def _num(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def leaderboard(result: StudentResult) -> list[dict[str, Any]]:
+    """Gradescope's ``leaderboard`` entries of the rubric's leaderboard (empty without one).
+
+    A test that did not run (or gave no finite metric) shows the string ``"n/a"``."""
+    rows: list[dict[str, Any]] = []
+    by_name = {o.test.name: o for o in result.outcomes}
+    for e in result.rubric.leaderboard:
+        value: float | str
+        if e.value == "score":
+            value = result.score
+        elif e.value == "percent":
+            top = result.max_score
+            value = round(100.0 * result.score / top, 2) if top > 0 else 0.0
+        else:
+            o = by_name.get(e.test or "")
+            v = _num(o.value) if o is not None and o.status == "ok" else None
+            value = "n/a" if v is None else round(v, 6)
+        rows.append({"name": e.name, "value": value, "order": e.order})
+    return rows
+
+
 def results_json(result: StudentResult) -> dict[str, Any]:
     """The Gradescope ``results.json`` document of one student."""
     tests = []
@@ -173,7 +194,9 @@ def results_json(result: StudentResult) -> dict[str, Any]:
         head += f" {result.problem}."
     elif faults:
         head += f" {len(faults)} test(s) failed to run: see each test's output."
-    return {
+    if result.notes:
+        head += "\nNotes:\n" + "\n".join(f"- {n}" for n in result.notes)
+    doc: dict[str, Any] = {
         "score": result.score,
         "execution_time": round(result.wall_s, 2),
         "output": head,
@@ -186,9 +209,14 @@ def results_json(result: StudentResult) -> dict[str, Any]:
             "rubric": result.rubric.name,
             "rubric_path": str(result.rubric.path) if result.rubric.path else None,
             "max_score": result.max_score,
+            "notes": list(result.notes),
         },
         "tests": tests,
     }
+    board = leaderboard(result)
+    if board:
+        doc["leaderboard"] = board
+    return doc
 
 
 def summary_text(result: StudentResult) -> str:
@@ -199,6 +227,7 @@ def summary_text(result: StudentResult) -> str:
     ]
     if result.problem:
         lines.append(f"  {result.problem}")
+    lines += [f"  note: {n}" for n in result.notes]
     width = max([len(o.test.name) for o in result.outcomes] + [4])
     for o in result.outcomes:
         t = o.test

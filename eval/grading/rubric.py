@@ -26,9 +26,22 @@ Format (every key of a test may also be set once under ``defaults``)::
         options: {}                            # passed to the submission as context.options
         tags: [public]
 
+A rubric may also name a **leaderboard** (Gradescope's ``leaderboard`` field of
+``results.json``, and the leaderboard table of the class report)::
+
+    leaderboard:
+      - {name: Score, value: score}                       # total points (higher is better)
+      - {name: "ATE, new run (m)", test: "hidden: a new run"}   # that test's metric
+      - {name: "Small budget (m)", test: 7, order: asc}   # a test by number; asc: lower wins
+
+``value`` is ``score`` or ``percent`` (order ``desc`` by default); ``test`` is a test's name or
+number, whose metric value is shown (order ``asc`` by default: every metric is lower-is-better);
+a test that did not run shows ``n/a``.
+
 ``dataset`` is exactly a ``python -m eval`` dataset config (:data:`eval.wiring.DATASETS`), so
 hidden data need not sit on disk: a simulator seed and noise settings regenerate it, bit for
-bit, at grading time. A relative ``path`` is resolved against the rubric's folder.
+bit, at grading time. A relative ``path`` (or MRCLAM's ``root``) is resolved against the
+rubric's folder.
 """
 
 from __future__ import annotations
@@ -75,7 +88,17 @@ TEST_KEYS = {
     "tags",
     "start_margin",
 }
-TOP_KEYS = {"name", "description", "visibility", "import_time_limit", "defaults", "tests"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "visibility",
+    "import_time_limit",
+    "defaults",
+    "tests",
+    "leaderboard",
+}
+#: What a leaderboard entry can show besides a test's metric value.
+LEADERBOARD_VALUES = ("score", "percent")
 REQUIRED = ("name", "dataset", "metric", "full_credit", "zero_credit", "points")
 
 
@@ -116,6 +139,16 @@ class TestSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class LeaderboardEntry:
+    """One column of the leaderboard: ``value`` (``score``/``percent``) or a test's metric."""
+
+    name: str
+    order: str  #: "asc" (lower ranks first) or "desc"
+    value: str | None = None
+    test: str | None = None  #: the test's name
+
+
+@dataclass(frozen=True, kw_only=True)
 class Rubric:
     name: str
     tests: tuple[TestSpec, ...]
@@ -123,6 +156,7 @@ class Rubric:
     description: str = ""
     visibility: str = "visible"
     import_time_limit: float = 30.0
+    leaderboard: tuple[LeaderboardEntry, ...] = ()
 
     @property
     def max_score(self) -> float:
@@ -131,6 +165,7 @@ class Rubric:
     def visible_only(self) -> Rubric:
         """The rubric restricted to the tests students may see (for local testing)."""
         tests = tuple(t for t in self.tests if t.visibility == "visible")
+        names = {t.name for t in tests}
         return Rubric(
             name=self.name,
             tests=tests,
@@ -138,6 +173,7 @@ class Rubric:
             description=self.description,
             visibility=self.visibility,
             import_time_limit=self.import_time_limit,
+            leaderboard=tuple(e for e in self.leaderboard if e.test is None or e.test in names),
         )
 
 
@@ -199,9 +235,10 @@ def _test(raw: Any, defaults: dict[str, Any], number: int, base: Path) -> TestSp
             "{name: csv, path: FILE}"
         )
     dataset = dict(dataset)
-    if dataset["name"] == "csv" and dataset.get("path"):
-        p = Path(str(dataset["path"])).expanduser()
-        dataset["path"] = str(p if p.is_absolute() else (base / p))
+    for key in ("path", "root"):  # a data file (csv, e205) or folder (mrclam)
+        if isinstance(dataset.get(key), str) and dataset[key]:
+            p = Path(dataset[key]).expanduser()
+            dataset[key] = str(p if p.is_absolute() else (base / p))
     start = merged.get("start", "unknown")
     if start not in ("known", "unknown"):
         raise GradingError(f"{where}: 'start' must be known or unknown, got {start!r}")
@@ -243,6 +280,40 @@ def _test(raw: Any, defaults: dict[str, Any], number: int, base: Path) -> TestSp
         tags=tuple(tags),
         start_margin=_num(where, "start_margin", merged.get("start_margin", 1.0), positive=True),
     )
+
+
+def _leaderboard(src: str, raw: Any, tests: tuple[TestSpec, ...]) -> tuple[LeaderboardEntry, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise GradingError(f"{src}: 'leaderboard' must be a list of {{name, value|test, order}}")
+    by_number = {t.number: t.name for t in tests}
+    names = {t.name for t in tests}
+    out = []
+    for i, e in enumerate(raw, start=1):
+        where = f"{src}: leaderboard entry {i}"
+        if not isinstance(e, dict) or not isinstance(e.get("name"), str) or not e["name"]:
+            raise GradingError(f"{where}: must be a mapping with a 'name'")
+        bad = sorted(set(map(str, e)) - {"name", "value", "test", "order"})
+        if bad:
+            raise GradingError(f"{where}: unknown key(s) {bad}; valid: name, value, test, order")
+        if ("value" in e) == ("test" in e):
+            raise GradingError(f"{where}: give exactly one of value (score, percent) or test")
+        test = None
+        if "value" in e and e["value"] not in LEADERBOARD_VALUES:
+            raise GradingError(
+                f"{where}: value must be one of {', '.join(LEADERBOARD_VALUES)}, got {e['value']!r}"
+            )
+        if "test" in e:
+            t = e["test"]
+            test = by_number.get(t) if isinstance(t, int) and not isinstance(t, bool) else t
+            if test not in names:
+                raise GradingError(f"{where}: no test {t!r} in the rubric (a name or a number)")
+        order = e.get("order", "asc" if test is not None else "desc")
+        if order not in ("asc", "desc"):
+            raise GradingError(f"{where}: order must be asc or desc, got {order!r}")
+        out.append(LeaderboardEntry(name=e["name"], order=order, value=e.get("value"), test=test))
+    return tuple(out)
 
 
 def parse_rubric(doc: Any, *, base: Path, path: Path | None = None) -> Rubric:
@@ -288,6 +359,7 @@ def parse_rubric(doc: Any, *, base: Path, path: Path | None = None) -> Rubric:
         description=str(doc.get("description", "") or ""),
         visibility=visibility,
         import_time_limit=itl,
+        leaderboard=_leaderboard(src, doc.get("leaderboard"), specs),
     )
 
 
