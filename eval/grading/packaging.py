@@ -16,17 +16,22 @@ import yaml
 from eval.grading import GradingError
 from eval.grading.rubric import REPO_ROOT, Rubric
 
-#: What a copy of the project holds (what ``pip install`` and ``python -m eval.grade`` need).
-PROJECT_ITEMS = (
-    "pyproject.toml",
-    "README.md",
-    "models",
-    "estimators",
-    "datasets",
-    "eval",
-    "configs",
-    "templates",
-)
+#: Besides the packages pyproject.toml lists, what a copy of the project holds (what
+#: ``pip install`` and ``python -m eval.grade`` need).
+PROJECT_EXTRAS = ("pyproject.toml", "README.md", "configs", "templates")
+
+
+def project_items() -> tuple[str, ...]:
+    """The project's installable parts: the top-level folder of every package pyproject.toml
+    lists, then :data:`PROJECT_EXTRAS`."""
+    import tomllib
+
+    meta = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    packages = meta.get("tool", {}).get("setuptools", {}).get("packages", [])
+    tops = dict.fromkeys(str(p).split(".")[0] for p in packages)
+    return (*tops, *PROJECT_EXTRAS)
+
+
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo", ".*")
 
 
@@ -34,7 +39,7 @@ def copy_project(dest: Path, *, skip: Callable[[Path], bool] = lambda p: False) 
     """Copy the project's installable tree into ``dest``; ``skip(relative path)`` leaves
     files out. Returns the files written (relative to ``dest``)."""
     written: list[Path] = []
-    for item in PROJECT_ITEMS:
+    for item in project_items():
         src = REPO_ROOT / item
         if not src.exists():
             continue

@@ -29,8 +29,6 @@ KEY_FILE = "grading_key.json"
 PLAN_FILE = "regrade_plan.json"
 #: What ``regrade=`` accepts: ``changed`` (default) skips unchanged students, ``all`` does not.
 MODES = ("changed", "all")
-#: The project's own files whose content is its version (code, configs, bundled data).
-PROJECT_PARTS = ("models", "estimators", "datasets", "eval", "configs", "templates")
 _SKIP_DIRS = {"__pycache__", ".git", ".mypy_cache", ".ruff_cache", ".pytest_cache"}
 
 
@@ -63,9 +61,12 @@ def tree_digest(root: Path) -> str:
 
 @lru_cache(maxsize=1)
 def project_version() -> str:
-    """SHA-256 of the project's code, configs and bundled data (its version for regrading)."""
+    """SHA-256 of the project's code, configs and bundled data (its version for regrading):
+    every file a Gradescope bundle or a student kit copies."""
+    from eval.grading.packaging import project_items
+
     h = hashlib.sha256()
-    for part in (*PROJECT_PARTS, "pyproject.toml"):
+    for part in project_items():
         h.update(part.encode() + b"\0" + tree_digest(REPO_ROOT / part).encode())
     return h.hexdigest()
 
