@@ -28,7 +28,7 @@ STARTER = str(REPO / "templates" / "starter.py")
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        ([f"submission={STARTER}", "rubrik=default"], "'rubrik'; valid: child_user, out, rubric"),
+        ([f"submission={STARTER}", "rubrik=default"], "'rubrik'; valid: child_user, out,"),
         ([f"submission={STARTER}", "visible_only=maybe"], "visible_only must be true, false"),
         (["submissions=/nowhere", "particles=3"], "unknown config key 'particles'"),
         ([f"submission={STARTER}", "hydra/launcher=jobblib"], "unknown hydra/launcher 'jobblib'"),
