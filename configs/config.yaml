@@ -9,11 +9,12 @@ defaults:
   - extractor: max_weight
   - start: unknown
   - likelihood: gaussian   # robust options: mixture, student_t (particle weights)
-  - recovery: respread     # none, respread, augmented (kidnapping); see README "Robustness"
+  - recovery: respread     # none, respread, augmented (kidnapping)
   - _self_
   # Named presets that bundle the settings of a published result (configs/experiment/):
   # `experiment=lab4_report`, `experiment=lab3_ekf`, `experiment=speed_lidar`.
   - experiment: null
+  - override hydra/help: eval   # `python -m eval --help` (configs/hydra/help/eval.yaml)
 
 # Number of particles (particle estimators only).
 particles: 1000

@@ -1,4 +1,4 @@
-# Config of `python -m eval.grade` (the grading harness; see README, "Grading").
+# Config of `python -m eval.grade`, the grading harness.
 # Student:    python -m eval.grade submission=my_filter.py
 # Instructor: python -m eval.grade submissions=DIR rubric=RUBRIC [hydra/launcher=joblib]
 submission: null     # one submission: a .py file or a folder with __init__.py
@@ -8,6 +8,10 @@ visible_only: null   # run only the rubric's visible tests; null: yes for submis
 out: null            # output folder; null: outputs/grading/<time> (set by the command)
 child_user: null     # run submissions as this user (e.g. nobody; the grader must be root)
 student_index: null  # internal: which student a job of the class sweep grades
+
+defaults:
+  - override hydra/help: grade
+  - _self_
 
 hydra:
   run:

@@ -5,7 +5,15 @@ Import submodules explicitly (``from eval import metrics``); ``import eval`` wou
 builtin ``eval`` in the importing module.
 """
 
+from importlib import metadata as _metadata
+
 import datasets as _datasets
+
+try:
+    #: The installed distribution's version (``pyproject.toml``), e.g. for citing a result.
+    __version__ = _metadata.version("pfcompare")
+except _metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0+unknown"
 
 if not getattr(_datasets, "IS_PFCOMPARE_DATASETS", False):  # pragma: no cover - environment guard
     raise ImportError(

@@ -597,21 +597,46 @@ def bench(
     return rows
 
 
-def print_table(rows: list[dict[str, Any]]) -> None:
-    print(
-        "\n| implementation | N | steps | particle-steps/s (median, min-max) | vs numpy "
-        "| whole run | peak RSS | ATE |"
-    )
-    print("|---|---:|---:|---|---:|---:|---:|---:|")
+def table_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The speed table as Markdown lines."""
+    out = [
+        "| implementation | N | steps | particle-steps/s (median, min-max) | vs numpy "
+        "| whole run | peak RSS | ATE |",
+        "|---|---:|---:|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
         rss = f"{r['peak_rss_mb']:.0f} MB" if np.isfinite(r["peak_rss_mb"]) else "-"
         ratio = f"{r['ratio_to_numpy']:.2f}x" if np.isfinite(r["ratio_to_numpy"]) else "-"
-        print(
+        out.append(
             f"| {r['implementation']} | {r['particles']:,} | {r['steps']} "
             f"| {fmt_rate(r['rate_median'])} ({r['rate_min'] / 1e6:.2f}-"
             f"{r['rate_max'] / 1e6:.2f}) | {ratio} "
             f"| {r['whole_run_s']:.3g} s | {rss} | {r['ate_m']:.3f} m |"
         )
+    return out
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    print()
+    print("\n".join(table_lines(rows)))
+
+
+def write_markdown(path: Path, rows: list[dict[str, Any]], argv: list[str]) -> None:
+    """The speed table as a results page (command, date, machine; :mod:`eval.resultsdoc`)."""
+    from eval.resultsdoc import command_line, write_results_page
+
+    intro = [
+        "Particle-steps per second of filter time of this project's compiled and numpy "
+        "particle filters and of the peer libraries, on the same filter: the bundled default "
+        "dataset (1010 steps), the lab's seed models, unknown start, systematic resampling "
+        "after every update, weighted-mean estimate. Median and min-max over the repeats; the "
+        "runs are interleaved in one process; JIT compile or cache-load time is excluded. "
+        "`whole run` is 1010 steps at the median rate; `steps` below 1010 means the run was "
+        "cut to its first steps by `--max-run-seconds`. Peak RSS is measured per "
+        "configuration in a fresh child process. See "
+        "[Why the compiled path is fast](../explanation/compiled.md).",
+    ]
+    write_results_page(path, "Speed", command_line("eval.bench", argv), intro, table_lines(rows))
 
 
 def parse_sizes(text: str) -> tuple[int, ...]:
@@ -631,16 +656,45 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--child"]:
         _child(argv[1], int(argv[2]), int(argv[3]), int(argv[4]))
         return 0
-    ap = argparse.ArgumentParser(prog="python -m eval.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=parse_sizes, default=SIZES, help="e.g. 1e3,1e5")
-    ap.add_argument("--impls", default=",".join(IMPLEMENTATIONS), help="comma-separated")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--max-run-seconds", type=float, default=30.0)
+    ap = argparse.ArgumentParser(
+        prog="python -m eval.bench",
+        description=__doc__.splitlines()[0].replace("``", ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  python -m eval.bench --quick                      # a minute: N = 1e3, 1e4\n"
+        "  python -m eval.bench --sizes 1e5 --impls compiled,numpy --repeats 5\n"
+        "  python -m eval.bench --markdown docs/results/speed.md   # the results page\n"
+        "\nexit codes: 0 done, 2 bad arguments",
+    )
+    ap.add_argument(
+        "--sizes",
+        type=parse_sizes,
+        default=SIZES,
+        help="particle counts, e.g. 1e3,1e5 (default: %(default)s)",
+    )
+    ap.add_argument(
+        "--impls", default=",".join(IMPLEMENTATIONS), help="comma-separated (default: %(default)s)"
+    )
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each (default: 3)")
+    ap.add_argument(
+        "--max-run-seconds",
+        type=float,
+        default=30.0,
+        help="cut longer runs to their first steps (default: 30)",
+    )
     ap.add_argument("--quick", action="store_true", help="N = 1e3, 1e4; 2 repeats; short runs")
     ap.add_argument("--no-rss", action="store_true", help="skip the child-process RSS runs")
-    ap.add_argument("--out", type=Path, default=Path("outputs/bench/bench.csv"))
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("outputs/bench/bench.csv"),
+        help="CSV of every row (default: %(default)s)",
+    )
     ap.add_argument(
         "--pause", type=float, default=0.3, help="idle seconds before each timed run (0.3)"
+    )
+    ap.add_argument(
+        "--markdown", type=Path, default=None, help="also write the table as a results page"
     )
     args = ap.parse_args(argv)
     impls = tuple(s.strip() for s in args.impls.split(",") if s.strip())
@@ -660,7 +714,9 @@ def main(argv: list[str] | None = None) -> int:
         repeats, limit = min(repeats, 2), min(limit, 3.0)
         args.pause = min(args.pause, 0.05)
     os.environ.setdefault("PYTHONHASHSEED", "0")
-    bench(sizes, impls, repeats, limit, args.out, not args.no_rss, args.pause)
+    rows = bench(sizes, impls, repeats, limit, args.out, not args.no_rss, args.pause)
+    if args.markdown is not None:
+        write_markdown(args.markdown, rows, argv)
     return 0
 
 

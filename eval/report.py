@@ -788,6 +788,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.report",
         description="Comparison report (results.csv, report.md, report.html) of saved runs.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+        "  python -m eval.report outputs/sweeps/fig6     # a sweep (written after it anyway)\n"
+        "  python -m eval.report outputs/runs            # every single run so far\n"
+        "\nIt reads saved results only and never re-runs a filter.\n"
+        "exit codes: 0 report written, 2 bad directory (missing, or no finished run in it)",
     )
     parser.add_argument("sweep_dir", type=Path, help="a sweep directory (or any tree of runs)")
     args = parser.parse_args(argv)

@@ -2,7 +2,7 @@
 #   dataset=mrclam dataset.root=../shared/data/MRCLAM_Dataset6 dataset.robot=1 \
 #     motion=unicycle measurement=range_bearing start=known
 name: mrclam
-root: ???
+root: ???                 # the MRCLAM_Dataset6 folder (Robot1_Odometry.dat, ...)
 robot: 1                  # 1..5
 max_gap: 0.5              # s, longest time between two steps (blind stretches get empty steps)
 truncate_to_truth: true   # stop where the robot's ground truth ends (Robot1: ~772 s)

@@ -1,18 +1,18 @@
 # The seed-scenario simulator, generated in memory: `dataset=sim dataset.seed=3`.
 name: sim
-seed: 0
-n_steps: 1010
-dt: 0.1
-compass_sigma: 0.024
-compass_bias: 0.01
-lidar_sigma: 0.0075
-lidar_miss: 0.03
-gps_sigma: 0.3
-gps_offset: 1.0
+seed: 0                # seed of the simulated sensors and motion (not the filter's `seed`)
+n_steps: 1010          # time steps (1010 at dt 0.1 s: the 10 m square)
+dt: 0.1                # s, time step
+compass_sigma: 0.024   # rad, compass noise std
+compass_bias: 0.01     # rad, constant compass bias (no model estimates it)
+lidar_sigma: 0.0075    # m, lidar noise std per axis
+lidar_miss: 0.03       # probability that a step has no lidar detection
+gps_sigma: 0.3         # m, GPS noise std per axis
+gps_offset: 1.0        # m, length of the GPS's constant offset (random direction)
 # Robustness scenarios (null / 0: off). Kidnapping: at kidnap_step the robot is teleported by
 # kidnap_offset (m). Outliers: with probability lidar_outlier per step the lidar reports a wrong
 # detection displaced by a distance uniform in lidar_outlier_range (m).
-kidnap_step: null
-kidnap_offset: [0.0, 0.0]
-lidar_outlier: 0.0
-lidar_outlier_range: [1.0, 5.0]
+kidnap_step: null                # step at which the robot is teleported; null: never
+kidnap_offset: [0.0, 0.0]        # m, the teleport (x, y)
+lidar_outlier: 0.0               # probability per step of a wrong lidar detection
+lidar_outlier_range: [1.0, 5.0]  # m, distance of a wrong detection from the true one

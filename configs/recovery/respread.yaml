@@ -3,5 +3,5 @@
 # estimate with standard deviations `spread`; then weight them with the step's measurement.
 name: respread
 spread: [0.5, 0.5, 0.1]   # m, m, rad
-uniform_fraction: 0.1
+uniform_fraction: 0.1     # fraction of particles spread uniformly over the box
 margin: 1.0               # m, around the expected path and landmarks
