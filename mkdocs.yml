@@ -85,5 +85,7 @@ nav:
       - The grader's threat model: explanation/grader-threat-model.md
   - Results:
       - results/index.md
-      - Accuracy: results/accuracy.md
+      - Accuracy (simulated): results/accuracy.md
+      - Accuracy (the lab's logs): results/accuracy-e205.md
+      - Accuracy (MRCLAM): results/accuracy-mrclam.md
       - Speed: results/speed.md
