@@ -64,6 +64,13 @@ def machine_description() -> list[str]:
         f"- Python {platform.python_version()}; "
         + ", ".join(f"{name} {_version(name)}" for name in VERSIONED),
     ]
+    if hasattr(os, "getloadavg"):
+        one_min = os.getloadavg()[0]
+        lines.append(
+            f"- runnable processes when the page was written (1-minute mean): {one_min:.1f} "
+            f"on {cores} cores; above the core count, other work shared the CPU and the "
+            "timings are slower than on an idle computer"
+        )
     return lines
 
 
