@@ -62,6 +62,7 @@ nav:
       - Run on your own CSV log: how-to/csv-log.md
       - Add a dataset adapter: how-to/dataset-adapter.md
       - Run the real datasets: how-to/real-datasets.md
+      - Run large sweeps (resume, SLURM): how-to/sweeps.md
       - Grade a class: how-to/grade-a-class.md
   - Reference:
       - Command-line apps: reference/apps.md
