@@ -16,7 +16,7 @@ from pathlib import Path
 #: Marker checked by eval/__init__.py to detect a foreign ``datasets`` package on sys.path.
 IS_PFCOMPARE_DATASETS = True
 
-#: Folder of the bundled default dataset (simulated; see datasets/data/README.md).
+#: Folder of the bundled default dataset (simulated by ``python -m datasets.make_default``).
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_DATASET = DATA_DIR / "sim_default.csv"
 

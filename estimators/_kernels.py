@@ -43,8 +43,8 @@ import math
 import os
 import types
 
-# GNU OpenMP threads spin at barriers for 300,000 iterations by default; on a shared machine
-# (the norm: laptops, CI runners, this project's 2-core box) a spinning thread that is
+# GNU OpenMP threads spin at barriers for 300,000 iterations by default; on a machine whose
+# cores are shared with other work (the norm: laptops, CI runners) a spinning thread that is
 # descheduled stalls every step, and the parallel kernels ran 3x *slower* than the serial ones
 # in our measurements. Fully passive waiting (OMP_WAIT_POLICY=PASSIVE) fixes that but pays a
 # futex wake-up at every one of the two parallel regions of a step (whole runs at N = 1e5 on
@@ -848,7 +848,7 @@ def _episode(
         flags = 0
         updated = has_rows
         if not (m_all > -np.inf and m_all < np.inf):
-            # Degenerate: every candidate log-weight is -inf/NaN. Drop the update; issue 8's
+            # Degenerate: every candidate log-weight is -inf/NaN. Drop the update; the
             # recovery hook runs in Python when stop_on_degenerate is set.
             flags |= 4
             updated = False

@@ -13,7 +13,7 @@ One step, for ``N`` particles ``(N, d)`` with normalised log-weights ``lw``:
 
 If every log-weight is ``-inf``/NaN (a measurement far from every particle) the filter does not
 divide by zero: the update is dropped, the weights stay as they were, and ``recovered`` is set
-on that step so the run counts it. A ``recovery`` strategy (:mod:`estimators.recovery`, issue 8)
+on that step so the run counts it. A ``recovery`` strategy (:mod:`estimators.recovery`)
 then re-spreads and re-weights the particles (:meth:`ParticleFilter._after_degenerate`, both
 paths); with injection (augmented MCL) it also replaces particles after resampling, between
 steps, which runs on the numpy path.
@@ -334,7 +334,7 @@ class ParticleFilter:
                 updated = True
                 log_lik = lse
             else:
-                # Degenerate weights: drop the update (see _after_degenerate, issue 8).
+                # Degenerate weights: drop the update (see _after_degenerate).
                 recovered = True
                 w, _ = normalize(self._log_weights)
         else:

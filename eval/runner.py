@@ -187,8 +187,8 @@ def _progress(n: int, enabled: Any) -> Any:
 def _prepare(estimator: Any) -> float:
     """Compile or load an estimator's kernels before timing (``jit_s``, not in ``runtime_s``).
 
-    With numba's cache cold this is the one-off compile (about 20-30 s on this project's
-    2-core machine); a note on stderr says so, so a first run does not look hung.
+    With numba's cache cold this is the one-off compile (about 20-30 s on
+    two cores); a note on stderr says so, so a first run does not look hung.
     """
     prepare = getattr(estimator, "prepare", None)
     if prepare is None:

@@ -18,8 +18,8 @@ Composed, a lidar point ``(lx, ly)`` is the global offset
 **The report's eq. (3) is wrong for its own frames.** It rotates the lidar reading "clockwise by
 theta": ``(lx cos t + ly sin t, -lx sin t + ly cos t)``. At yaw 0 the robot faces east, so a pylon
 straight ahead, lidar ``(0, d)``, must lie at global offset ``(d, 0)``; eq. (3) gives ``(0, d)``
-(north). Eq. (3) is right only with the angle ``pi/2 - theta`` (which is what the lab's code did,
-see ``shared/reference/lab-designs.md``); the composition above is that corrected form.
+(north). Eq. (3) is right only with the angle ``pi/2 - theta`` (which is what the lab's code
+did); the composition above is that corrected form.
 
 Compass headings in the lab logs are degrees clockwise from east; :func:`compass_deg_to_yaw`
 converts them to the global convention.

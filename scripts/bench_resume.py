@@ -1,11 +1,11 @@
-"""Time repeating a finished sweep: the README's 140-run Fig. 6 study.
+"""Time repeating a finished sweep: the tutorial's 140-run Fig. 6 study.
 
     python scripts/bench_resume.py [--sweep-dir outputs/sweeps/fig6] [--repeats 3]
 
 Runs the sweep once (it completes whatever is missing; the first time, all 140 runs), then
 repeats the identical command ``--repeats`` times, each of which finds every run finished and
 the report up to date. Prints the wall time of each repeat and the median. The command is the
-README's, with the joblib launcher on 2 workers.
+tutorial's, with the joblib launcher on 2 workers.
 """
 
 from __future__ import annotations

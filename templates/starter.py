@@ -6,7 +6,8 @@ Grade it locally on the public tests::
 
 The grader imports this file and calls ``make_estimator(context)`` once per test; the object
 returned must have ``reset(prior, rng)`` and ``step(dt, control, measurement)`` returning a
-``StepOutput`` (see ``estimators/base.py`` and the README's "Grading" section). ``context``
+``StepOutput`` (see ``estimators/base.py`` and the tutorial's "Write your own filter and grade
+it"). ``context``
 (``eval/grading/context.py``) gives the particle budget, the map (``landmarks``,
 ``expected_path``, ``start_pose``), ``dt``, ``n_steps``, ``mean_speed`` (eq. 2) and the start
 kind. It never contains ground truth.

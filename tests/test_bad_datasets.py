@@ -1,4 +1,4 @@
-"""Bad datasets: every malformed input of issue 8 gets one line naming the file, the line and
+"""Bad datasets: every malformed input gets one line naming the file, the line and
 the column, exit code 2 at the CLI, no traceback and no metrics.json. Each case runs both
 in-process (``load_csv``) and through ``python -m eval``."""
 

@@ -241,7 +241,7 @@ def test_mrclam_robot1_unknown_start_converges(tmp_path: Path) -> None:
 
 
 def test_lab3_ekf_reproduces_on_both_lab_logs(tmp_path: Path) -> None:
-    """experiment=lab3_ekf (issue 3's preset, spelled out): 0.20 m within 0.02 m on 16_59_7;
+    """experiment=lab3_ekf (the preset, spelled out): 0.20 m within 0.02 m on 16_59_7;
     the independent re-implementation measured 0.2025 m and 0.230 m (deterministic)."""
     expected = {RUN1: 0.2025, RUN2: 0.230}
     for name, value in expected.items():

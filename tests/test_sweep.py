@@ -1,6 +1,6 @@
 """Every combination of estimator x resampler x extractor x motion x measurement runs and writes.
 
-The issue's "done when": on a short simulated dataset (300 steps) every combination (resampler
+On a short simulated dataset (300 steps) every combination (resampler
 and extractor where they apply: the PF) writes complete outputs with bounded errors.
 
 The 300-step run drives the square in 30 s (up to ~1.8 m/s, four times the default run), which

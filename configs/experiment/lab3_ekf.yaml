@@ -1,5 +1,5 @@
 # @package _global_
-# The course's Lab 3 EKF as the lab designed it (../shared/reference/lab-designs.md): IMU
+# The course's Lab 3 EKF as the lab designed it: IMU
 # accelerations rotated by the compass yaw and integrated, the compass as a control input, the
 # seed's global-frame lidar measurement, the lab's measured variances, dt fixed at 0.1 s,
 # start state zeros with covariance identity.  `python -m eval experiment=lab3_ekf`

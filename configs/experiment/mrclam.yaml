@@ -1,6 +1,6 @@
 # @package _global_
 # UTIAS MRCLAM dataset 6 (datasets/mrclam.py): unicycle odometry + range-bearing landmarks, known
-# start at the first ground-truth pose; the PF settings of the README's table (N = 1000,
+# start at the first ground-truth pose; the PF settings of the accuracy results (N = 1000,
 # systematic resampling when ESS < N/2, weighted-mean estimate).
 #   python -m eval experiment=mrclam dataset.robot=3 [estimator=ekf|ukf] [start=unknown]
 defaults:

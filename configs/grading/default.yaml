@@ -1,5 +1,5 @@
 # The default rubric of the particle-filter lab (python -m eval.grade ... rubric=default).
-# Format: README "Grading", or eval/grading/rubric.py. Every metric is lower-is-better;
+# Format: docs/how-to/grade-a-class.md, or eval/grading/rubric.py. Every metric is lower-is-better;
 # credit is linear between full_credit and zero_credit. Hidden tests regenerate their data
 # from the simulator at grading time (nothing hidden sits on disk but this file: a course
 # keeps its real rubric out of the students' repository).

@@ -7,11 +7,11 @@ Recommended imports::
     from eval.grading.grader import grade_submission         # one student, every test
     from eval.grading.classreport import write_class_outputs # grades.csv and the class report
 
-The command line is ``python -m eval.grade`` (see :mod:`eval.grade` and the README's "Grading"
-section). Student code never runs in the grading process: :mod:`eval.grading.sandbox` starts one
-child process per test (:mod:`eval.grading.child`) with wall-clock, CPU-time and memory limits,
-feeds it one time step at a time over a pipe (:mod:`eval.grading.protocol`) and scores the
-estimates it sends back against ground truth that only the parent holds.
+The command line is ``python -m eval.grade`` (see :mod:`eval.grade` and the documentation's
+"Grade a class"). Student code never runs in the grading process: :mod:`eval.grading.sandbox`
+starts one child process per test (:mod:`eval.grading.child`) with wall-clock, CPU-time and
+memory limits, feeds it one time step at a time over a pipe (:mod:`eval.grading.protocol`) and
+scores the estimates it sends back against ground truth that only the parent holds.
 """
 
 from models.errors import EstimationError

@@ -9,7 +9,7 @@ so the report can be rebuilt from a finished grading folder::
 
 The tables are plain pandas frames and each figure is drawn by a small function taking an
 ``Axes`` and a frame (:func:`plot_score_distribution`, :func:`plot_pass_rates`,
-:func:`plot_metric_distribution`): the general report helpers of ``eval/report.py`` (issue 4)
+:func:`plot_metric_distribution`): the general report helpers of ``eval/report.py``
 can replace or embed them without touching the grading code.
 """
 

@@ -2,7 +2,7 @@
 # One array job per sweep, one task per run (a run needs one core and well under 1 GB).
 # Set your cluster's partition/account on the command line, e.g.
 #   hydra.launcher.partition=short hydra.launcher.account=mylab
-# Every key of the plugin's `submitit_slurm` config is available (see README, "Sweeps").
+# Every key of the plugin's `submitit_slurm` config is available (see docs/how-to/sweeps.md).
 defaults:
   - submitit_slurm
 
