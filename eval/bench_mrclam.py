@@ -118,7 +118,7 @@ def main() -> None:
     print(
         f"MRCLAM robot {args.robot}: {ep.n_steps} steps per measurement/max_gap, "
         f"{base.n_steps} per odometry segment; N = {args.particles}; "
-        f"median of {args.repeats} (shared machine: noisy)"
+        f"median of {args.repeats} (timings vary with what else runs)"
     )
     medians = {}
     for name, fn in rows.items():

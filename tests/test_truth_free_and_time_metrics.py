@@ -1,4 +1,5 @@
-"""Truth-free and time-based scores added for real data: hand values."""
+"""Truth-free and time-based scores (predictive log-likelihood, NIS, time above a bound,
+convergence time): hand values."""
 
 from __future__ import annotations
 
