@@ -235,3 +235,14 @@ def test_each_apps_help_shows_its_usage_keys_and_examples() -> None:
     for module in ("eval.report", "eval.bench"):
         text = app_help(module)
         assert f"usage: python -m {module}" in text and "examples:" in text
+
+
+def test_the_readme_is_short_and_its_quick_start_is_what_ci_runs() -> None:
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    assert len(readme.splitlines()) <= 150
+    quick = readme.split("## Quick start", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
+    first, second = quick.strip().splitlines()
+    assert first == "python -m pip install -e . && python -m eval estimator=pf particles=1000"
+    assert second in (REPO / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    for target in re.findall(r"\]\(((?:docs/)[^)#]+)", readme):
+        assert (REPO / target).is_file(), target
