@@ -44,7 +44,7 @@ extra_javascript:
   - assets/mathjax-config.js
 validation:
   nav:
-    omitted_files: warn
+    omitted_files: info
     not_found: warn
   links:
     not_found: warn

@@ -246,3 +246,20 @@ def test_the_readme_is_short_and_its_quick_start_is_what_ci_runs() -> None:
     assert second in (REPO / ".ci" / "run").read_text(encoding="utf-8").splitlines()
     for target in re.findall(r"\]\(((?:docs/)[^)#]+)", readme):
         assert (REPO / target).is_file(), target
+
+
+@pytest.mark.slow
+def test_the_site_builds_with_no_broken_link_or_reference(tmp_path: Path) -> None:
+    pytest.importorskip("mkdocs", reason="the docs extra is not installed")
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
+        cwd=REPO,
+        env={**_env(), "NO_MKDOCS_2_WARNING": "1"},
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    warnings = [line for line in done.stderr.splitlines() if "WARNING" in line]
+    assert done.returncode == 0, "mkdocs build --strict failed:\n" + "\n".join(warnings[:20])
+    assert (tmp_path / "reference" / "configs" / "index.html").is_file()
