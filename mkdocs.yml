@@ -63,7 +63,7 @@ nav:
       - Add a dataset adapter: how-to/dataset-adapter.md
       - Run the real datasets: how-to/real-datasets.md
       - Run large sweeps (resume, SLURM): how-to/sweeps.md
-      - Grade a class: how-to/grade-a-class.md
+      - Grade a class (rubrics, Gradescope): how-to/grading.md
   - Reference:
       - Command-line apps: reference/apps.md
       - Configuration: reference/configs.md
