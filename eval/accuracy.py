@@ -1,10 +1,10 @@
 """``python -m eval.accuracy``: accuracy tables of the estimator family, as results pages.
 
 Each row is one estimator and model combination (a set of ``python -m eval`` overrides), run
-on the simulated lab scenario ``dataset=sim dataset.seed=S`` for each dataset seed S (S = 0 is
-the bundled default dataset) with the filter's ``seed=0``. A cell lists the value of every
-dataset seed, ``a / b / c``. The runs are composed with Hydra's compose API from the same
-configs as the CLI and run in this process; nothing is read from earlier runs.
+on simulated runs of the lab scenario ``dataset=sim dataset.seed=S`` for each dataset seed S
+(each draws its own drive and sensor noise) with the filter's ``seed=0``. A cell lists the
+value of every dataset seed, ``a / b / c``. The runs are composed with Hydra's compose API
+from the same configs as the CLI and run in this process; nothing is read from earlier runs.
 
 ``--suite e205`` and ``--suite mrclam`` run the real logs instead (``--data-root``, by default
 ``../shared/data``): one row per log and estimator, mean ± sd over the filter seeds.
@@ -219,9 +219,10 @@ def real_table_lines(suite: str, rows: list[dict[str, Any]]) -> list[str]:
 _INTROS = {
     "sim": (
         "Accuracy on simulated runs",
-        "Every estimator on the simulated lab scenario, `dataset=sim dataset.seed=S` for S = {S} "
-        "(S = 0 is the bundled default dataset), filter `seed=0`; each cell lists the runs in "
-        "that order. NEES is the position NEES, averaged over the steps where it is defined; a "
+        "Every estimator on simulated runs of the lab scenario, `dataset=sim dataset.seed=S` "
+        "for S = {S} (each seed draws its own drive around the square and its own sensor "
+        "noise), filter `seed=0`; each cell lists the runs in that order. NEES is the "
+        "position NEES, averaged over the steps where it is defined; a "
         "consistent filter has a mean near 2 and 0.95 of its steps inside the bounds (see "
         "[Filter consistency](../explanation/consistency.md)). Particle filters use 1000 "
         "particles unless the overrides say otherwise.",
