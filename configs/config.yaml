@@ -9,7 +9,7 @@ defaults:
   - extractor: max_weight
   - start: unknown
   - likelihood: gaussian   # robust options: mixture, student_t (particle weights)
-  - recovery: respread     # none, respread, augmented (kidnapping); see README "Robustness"
+  - recovery: respread     # none, respread, augmented (kidnapping)
   - _self_
   # Named presets that bundle the settings of a published result (configs/experiment/):
   # `experiment=lab4_report`, `experiment=lab3_ekf`, `experiment=speed_lidar`.
@@ -17,6 +17,7 @@ defaults:
   # Sweeps (-m): finished runs are dropped before any job starts, failed runs are recorded and
   # the sweep goes on (configs/hydra/sweeper/resume.yaml, docs/how-to/sweeps.md).
   - override hydra/sweeper: resume
+  - override hydra/help: eval   # `python -m eval --help` (configs/hydra/help/eval.yaml)
 
 # Number of particles (particle estimators only).
 particles: 1000

@@ -14,6 +14,7 @@ if not getattr(_datasets, "IS_PFCOMPARE_DATASETS", False):  # pragma: no cover -
         "run from the repository root or reinstall with `pip install -e .`"
     )
 
-from eval.version import __version__
+#: The distribution's version (``pyproject.toml``), e.g. for citing a result.
+from eval.version import __version__  # noqa: E402  (after the guard above)
 
 __all__ = ["__version__"]

@@ -2,6 +2,6 @@
 # (datasets/data/sim_default.csv, made by `python -m datasets.make_default`).
 _target_: datasets.sources.csv
 name: csv
-path: null
+path: null         # null: the bundled datasets/data/sim_default.csv
 # Longest accepted step between two time stamps (s); null = 10 x the median step.
 max_gap: null

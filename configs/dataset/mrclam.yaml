@@ -3,7 +3,7 @@
 #     motion=unicycle measurement=range_bearing start=known
 _target_: datasets.sources.mrclam
 name: mrclam
-root: ???
+root: ???                 # the MRCLAM_Dataset6 folder (Robot1_Odometry.dat, ...)
 robot: 1                  # 1..5
 max_gap: 0.5              # s, longest time between two steps (blind stretches get empty steps)
 truncate_to_truth: true   # stop where the robot's ground truth ends (Robot1: ~772 s)

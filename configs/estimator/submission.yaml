@@ -6,4 +6,4 @@
 #   python -m eval estimator=submission estimator.path=templates/starter.py
 _target_: eval.submission.load
 name: submission
-path: ???
+path: ???    # the submission: a .py file, or a folder with __init__.py

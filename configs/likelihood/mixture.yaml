@@ -3,5 +3,5 @@
 _target_: models.robust.RobustMeasurement
 name: mixture
 kind: mixture
-outlier_prob: 0.05
+outlier_prob: 0.05     # probability that a reading is a wrong detection
 outlier_radius: 10.0   # m

@@ -2,4 +2,4 @@
 _target_: models.robust.RobustMeasurement
 name: student_t
 kind: student_t
-dof: 3.0
+dof: 3.0     # degrees of freedom (smaller: heavier tails)

@@ -6,12 +6,12 @@
 # updates re-spread every particle over the box.
 _target_: eval.builtin.recovery
 name: augmented
-on_degenerate: respread
+on_degenerate: respread   # when every weight vanishes: re-spread the particles (keep: drop the update)
 uniform_fraction: 1.0     # a degenerate update re-spreads every particle over the box
-inject: true
-alpha_slow: 0.01
-alpha_fast: 0.1
+inject: true              # replace particles by random poses while the likelihood drops
+alpha_slow: 0.01          # smoothing factor of the long-term average
+alpha_fast: 0.1           # smoothing factor of the short-term average
 min_drop: 20.0            # nats
-inject_fraction: 0.1
+inject_fraction: 0.1      # probability that a particle is replaced while lost
 spread: [0.5, 0.5, 0.1]   # m, m, rad (the yaw std of random poses)
 margin: 1.0               # m

@@ -3,8 +3,8 @@
 # estimate with standard deviations `spread`; then weight them with the step's measurement.
 _target_: eval.builtin.recovery
 name: respread
-on_degenerate: respread
-inject: false
+on_degenerate: respread   # when every weight vanishes: re-spread the particles (keep: drop the update)
+inject: false             # no augmented-MCL injection (see recovery=augmented)
 spread: [0.5, 0.5, 0.1]   # m, m, rad
-uniform_fraction: 0.1
+uniform_fraction: 0.1     # fraction of particles spread uniformly over the box
 margin: 1.0               # m, around the expected path and landmarks
