@@ -15,6 +15,6 @@ if not getattr(_datasets, "IS_PFCOMPARE_DATASETS", False):  # pragma: no cover -
     )
 
 #: The distribution's version (``pyproject.toml``), e.g. for citing a result.
-from eval.version import __version__  # noqa: E402  (after the guard above)
+from eval.version import __version__
 
 __all__ = ["__version__"]

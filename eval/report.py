@@ -23,6 +23,7 @@ Exit codes: 0 report written; 2 bad SWEEP_DIR (missing, or no finished run in it
 
 from __future__ import annotations
 
+import argparse
 import base64
 import datetime as _dt
 import hashlib
