@@ -20,7 +20,7 @@ template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
     dataset       the data: default (bundled simulated run), csv, sim, e205, mrclam
-    estimator     pf, ekf, ukf
+    estimator     pf, ekf, ukf, submission (a make_estimator(context) file: estimator.path=FILE)
     motion        motion model: seed, speed_state, imu_accel, unicycle
     measurement   measurement model: seed, lidar_frame, range_bearing
     likelihood    particle weights: gaussian, mixture, student_t
@@ -38,6 +38,7 @@ template: |
     output.plots=true           write trajectory.png and error.png
     output.resume=true          skip a run whose directory already holds this finished run
     group.key=value             any key of a group, e.g. measurement.sigma=0.2
+    group._target_=module.Name  your own part, e.g. motion._target_=my_models.Drift motion.sigma=0.2
 
   == This run's config (with your overrides) ==
   $CONFIG
