@@ -978,10 +978,16 @@ def cache_ready() -> bool:
         return False
 
 
+_WARM = {"done": False}
+
+
 def warm() -> float:
-    """Compile (or load from the cache) every kernel the PF uses; returns the seconds taken."""
+    """Compile (or load from the cache) every kernel the PF uses; returns the seconds taken
+    (0 once done in this process: the runs of a batched sweep share one warm-up)."""
     import time
 
+    if _WARM["done"]:
+        return 0.0
     t0 = time.perf_counter()
     n = 64
     p = np.zeros((5, n))
@@ -996,6 +1002,7 @@ def warm() -> float:
                 5.0, -5.0, 0.1, resampler, MEAN, 0.0, parallel, *out,
                 np.zeros(1, dtype=np.int64), True, 0.3, 64,
             )  # fmt: skip
+    _WARM["done"] = True
     return time.perf_counter() - t0
 
 

@@ -119,9 +119,12 @@ def write_batches(
 def _hydra_files(out_dir: Path, cfg: dict[str, Any], overrides: list[str]) -> None:
     import yaml
 
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's, where installed
     hydra_dir = out_dir / ".hydra"
-    atomic_write_text(hydra_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
-    atomic_write_text(hydra_dir / "overrides.yaml", yaml.safe_dump(overrides))
+    text = yaml.dump(cfg, Dumper=dumper, sort_keys=False)
+    atomic_write_text(hydra_dir / "config.yaml", text, fsync=False)
+    text = yaml.dump(overrides, Dumper=dumper)
+    atomic_write_text(hydra_dir / "overrides.yaml", text, fsync=False)
 
 
 def run_batch(spec_path: str | Path) -> int:

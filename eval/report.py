@@ -30,9 +30,10 @@ import hashlib
 import html
 import json
 import math
+import os
 import shlex
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,9 +49,8 @@ from eval.results import (
     FAILED_FILE,
     METRICS_FILE,
     STEPS_FILE,
-    is_complete,
+    finished_metrics,
     load_failure,
-    load_metrics,
     load_run,
 )
 from eval.stats import ci_table, format_ci
@@ -110,10 +110,13 @@ def variant_config(metrics: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's, where installed
+
+
 def _read_overrides(run_dir: Path) -> list[str] | None:
     path = run_dir / ".hydra" / "overrides.yaml"
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_YAML_LOADER)
     except (OSError, yaml.YAMLError):
         return None
     return [str(x) for x in data] if isinstance(data, list) else None
@@ -127,43 +130,56 @@ class Collected:
     unfinished: list[str] = field(default_factory=list)
 
 
-def find_runs(root: Path) -> tuple[list[Path], list[Path]]:
-    """Finished run directories under ``root`` and Hydra job directories without one.
+def iter_run_dirs(root: Path) -> Iterator[tuple[Path, dict[str, Any] | None]]:
+    """Every run directory under ``root``, sorted, with its finished run's ``metrics.json``
+    (None if it holds no finished run): one walk of the tree, each file read once.
 
+    A run directory holds ``metrics.json``, ``failed.json`` or ``.hydra/overrides.yaml``.
     Hidden folders (``.batches``: the jobs of a batched sweep; ``.submitit``) hold no runs.
     """
+    for dirpath, dirnames, filenames in os.walk(root):
+        job = ".hydra" in dirnames and os.path.isfile(
+            os.path.join(dirpath, ".hydra", "overrides.yaml")
+        )
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        if METRICS_FILE in filenames:
+            yield Path(dirpath), finished_metrics(dirpath)
+        elif job or FAILED_FILE in filenames:
+            yield Path(dirpath), None
+
+
+def find_runs(root: Path) -> tuple[list[Path], list[Path]]:
+    """Finished run directories under ``root`` and run directories without one."""
     finished: list[Path] = []
     unfinished: list[Path] = []
-    found = {p.parent for p in root.rglob(METRICS_FILE)} | set(_job_dirs(root))
-    found |= {p.parent for p in root.rglob(FAILED_FILE)}
-    for hydra_dir in sorted(found):
-        if any(part.startswith(".") for part in hydra_dir.relative_to(root).parts):
-            continue
-        (finished if is_complete(hydra_dir) else unfinished).append(hydra_dir)
+    for d, m in iter_run_dirs(root):
+        (finished if m is not None else unfinished).append(d)
     return finished, unfinished
-
-
-def _job_dirs(root: Path) -> Iterable[Path]:
-    for p in root.rglob("overrides.yaml"):
-        if p.parent.name == ".hydra":
-            yield p.parent.parent
 
 
 def collect_runs(root: str | Path) -> Collected:
     """Every finished run under ``root`` as one table row; raises :class:`ReportError` if
-    ``root`` is missing or holds none."""
+    ``root`` is missing or holds none.
+
+    It streams over the run directories: each run keeps its own values (metrics, seed,
+    ``output.*``, overrides: a few hundred bytes), and the rest of its flattened config is
+    kept once per distinct config and joined into the ``config.*`` columns at the end, so the
+    memory grows with the tables' rows and the runs' values, not with the configs' size.
+    """
     base = Path(root)
     if not base.is_dir():
         raise ReportError(f"no such sweep directory: {base}")
-    finished, unfinished = find_runs(base)
-    rows = []
-    for d in finished:
-        try:
-            m = load_metrics(d)
-        except (OSError, ValueError):
-            unfinished.append(d)
+    rows: list[dict[str, Any]] = []
+    shared: dict[str, dict[str, Any]] = {}  # flattened config (seed, output aside) by its id
+    ids: dict[str, str] = {}  # its JSON text -> id
+    order: dict[str, None] = {}  # config columns in the order they first appear
+    unfinished: list[str] = []
+    for d, m in iter_run_dirs(base):
+        rel = d.relative_to(base).as_posix() or "."
+        if m is None:
+            unfinished.append(rel)
             continue
-        row: dict[str, Any] = {"run_dir": d.relative_to(base).as_posix() or "."}
+        row: dict[str, Any] = {"run_dir": rel}
         row.update({k: v for k, v in m.items() if k not in ("config", "complete") and _scalar(v)})
         row["models"] = f"{m.get('motion', '?')} / {m.get('measurement', '?')}"
         cfg = m.get("config", {})
@@ -171,14 +187,32 @@ def collect_runs(root: str | Path) -> Collected:
         row["dataset_id"] = _short_id(cfg.get("dataset"))
         overrides = _read_overrides(d)
         row["overrides"] = json.dumps(overrides) if overrides is not None else None
-        row.update({f"config.{k}": v for k, v in flatten(cfg).items()})
+        flat = flatten(cfg)
+        rest = {}
+        for k, v in flat.items():
+            order.setdefault(k)
+            if k == "seed" or k.startswith("output."):
+                row[f"config.{k}"] = v
+            else:
+                rest[k] = v
+        text = json.dumps(rest, sort_keys=True, default=str)
+        cid = ids.get(text)
+        if cid is None:
+            cid = ids[text] = str(len(ids))
+            shared[cid] = rest
+        row["_config_id"] = cid
         rows.append(row)
     if not rows:
         raise ReportError(f"no finished runs (a complete {METRICS_FILE}) under {base}")
     df = pd.DataFrame(rows)
+    configs = pd.DataFrame.from_dict(shared, orient="index")
+    configs.columns = [f"config.{c}" for c in configs.columns]
+    df = df.join(configs, on="_config_id").drop(columns="_config_id")
+    first = [c for c in df.columns if not c.startswith("config.")]
+    df = df[first + [f"config.{k}" for k in order if f"config.{k}" in df.columns]]
     if "particles" in df:
         df["particles"] = df["particles"].astype("Int64")
-    return Collected(runs=df, unfinished=[p.relative_to(base).as_posix() for p in unfinished])
+    return Collected(runs=df, unfinished=unfinished)
 
 
 def _scalar(v: Any) -> bool:

@@ -4,8 +4,9 @@ Recommended import: ``from eval.results import RunResult, save_run, load_run``.
 
 A run directory holds ``steps.csv`` (one row per step), ``belief.npz`` (estimates, covariances,
 particle snapshots, references for plots) and, written **last** and atomically,
-``metrics.json``. A directory whose ``metrics.json`` exists and parses with ``"complete": true``
-is a finished run; anything else is not (an interrupted run leaves no metrics.json).
+``metrics.json`` (with the sizes of the other two). A directory whose ``metrics.json`` parses with
+``"complete": true`` and whose files have the recorded sizes is a finished run; anything else is
+not (an interrupted run leaves no metrics.json).
 
 A run of a sweep that fails (bad input, an exception, a worker that died) leaves
 ``failed.json`` instead (:func:`record_failure`): its error, the kind of failure and, where
@@ -17,6 +18,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,26 +57,95 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def steps_csv(steps: pd.DataFrame) -> str:
+    """``steps.to_csv(index=False, float_format="%.6g")``, several times faster for the
+    float, integer and boolean columns a run's table has (any other column: pandas)."""
+    specs, columns = [], []
+    for name in steps.columns:
+        a = steps[name].to_numpy()
+        if a.dtype.kind == "f":
+            specs.append("%.6g")
+            columns.append(a.astype(np.float64).tolist())
+        elif a.dtype.kind in "iu":
+            specs.append("%d")
+            columns.append(a.tolist())
+        elif a.dtype.kind == "b":
+            specs.append("%s")
+            columns.append(a.tolist())
+        else:
+            return steps.to_csv(index=False, float_format="%.6g")
+    header = ",".join(str(c) for c in steps.columns) + "\n"
+    if len(steps) == 0:
+        return header
+    fmt = ",".join(specs)
+    # %.6g renders NaN as "nan", pandas as an empty field; no other value contains "nan"
+    body = "\n".join([fmt % row for row in zip(*columns, strict=True)]).replace("nan", "")
+    return header + body + "\n"
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An uncompressed ``.npz`` archive of ``arrays`` (what ``np.savez`` writes).
+
+    Uncompressed on purpose: deflate shrinks a 1000-particle run's belief only from about 0.7
+    to 0.4 MB and costs more time than the rest of saving the run together.
+    """
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for key, value in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
+
+
 def save_run(result: RunResult, out_dir: str | Path) -> None:
-    """Write the run's files atomically, ``metrics.json`` last (it marks the run complete)."""
+    """Write the run's files atomically, ``metrics.json`` last (it marks the run complete).
+
+    No file is flushed to disk (``fsync``) one by one, which would cost more than a short run:
+    every file appears whole or not at all for any reader and if the process is killed, and
+    ``metrics.json`` records the sizes of the others, so after a crash of the machine a run
+    whose files did not all reach the disk does not look finished (:func:`finished_metrics`)
+    and a resumed sweep runs it again.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / STEPS_FILE, result.steps.to_csv(index=False, float_format="%.6g"))
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **result.arrays)  # type: ignore[arg-type]
-    atomic_write_bytes(out / BELIEF_FILE, buf.getvalue())
-    metrics = {**_jsonable(result.metrics), "complete": True}
-    atomic_write_text(out / METRICS_FILE, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    steps = steps_csv(result.steps).encode("utf-8")
+    atomic_write_bytes(out / STEPS_FILE, steps, fsync=False)
+    belief = npz_bytes(result.arrays)
+    atomic_write_bytes(out / BELIEF_FILE, belief, fsync=False)
+    metrics = {
+        **_jsonable(result.metrics),
+        "files": {STEPS_FILE: len(steps), BELIEF_FILE: len(belief)},
+        "complete": True,
+    }
+    text = json.dumps(metrics, indent=2, allow_nan=False) + "\n"
+    atomic_write_text(out / METRICS_FILE, text, fsync=False)
     clear_failure(out)
 
 
-def is_complete(run_dir: str | Path) -> bool:
-    """Whether ``run_dir`` holds a finished run (a parseable ``metrics.json`` marked complete)."""
-    path = Path(run_dir) / METRICS_FILE
+def finished_metrics(run_dir: str | Path) -> dict[str, Any] | None:
+    """The ``metrics.json`` of a finished run in ``run_dir``, or None: it must parse, be
+    marked complete, and the files it lists must have the sizes it records."""
+    d = Path(run_dir)
     try:
-        return bool(json.loads(path.read_text()).get("complete"))
-    except (OSError, ValueError, AttributeError):
-        return False
+        data = json.loads((d / METRICS_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not data.get("complete"):
+        return None
+    files = data.get("files")
+    if isinstance(files, dict):
+        for name, size in files.items():
+            try:
+                if (d / str(name)).stat().st_size != size:
+                    return None
+            except OSError:
+                return None
+    return data
+
+
+def is_complete(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds a finished run (:func:`finished_metrics`)."""
+    return finished_metrics(run_dir) is not None
 
 
 def load_metrics(run_dir: str | Path) -> dict[str, Any]:

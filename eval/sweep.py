@@ -25,7 +25,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from eval.results import FAILED_FILE, METRICS_FILE, _jsonable, is_complete, load_metrics
+from eval.results import FAILED_FILE, METRICS_FILE, _jsonable, finished_metrics
 
 #: Config keys that do not change a run's numbers: ignored when deciding whether to resume.
 NON_RESULT_KEYS = ("output",)
@@ -55,11 +55,8 @@ def resume_status(
     With ``invalidate_stale``, a finished run of *another* config there loses its
     ``metrics.json`` first, so a run interrupted while overwriting it never looks finished.
     """
-    if not is_complete(out_dir):
-        return ResumeStatus(skip=False)
-    try:
-        saved = load_metrics(out_dir)
-    except (OSError, ValueError):
+    saved = finished_metrics(out_dir)
+    if saved is None:
         return ResumeStatus(skip=False)
     saved_cfg = saved.get("config")
     if not isinstance(saved_cfg, dict) or _result_config(saved_cfg) != _result_config(cfg):

@@ -66,10 +66,10 @@ def test_interrupted_save_leaves_no_metrics_json(
     real_bytes, real_text = results.atomic_write_bytes, results.atomic_write_text
 
     def maybe_crash(write: Any) -> Any:
-        def inner(path: Path, data: Any) -> None:
+        def inner(path: Path, data: Any, **kwargs: Any) -> None:
             if Path(path).name == fail_on:
                 raise KeyboardInterrupt  # Ctrl-C in the middle of writing the outputs
-            write(path, data)
+            write(path, data, **kwargs)
 
         return inner
 

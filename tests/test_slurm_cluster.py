@@ -24,7 +24,7 @@ from eval.results import load_metrics
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "slurm-local.sh"
 SMALL = ["dataset=sim", "dataset.n_steps=300", "output.plots=false"]
-TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s"}
+TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s", "files"}
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.timeout_min=10", "hydra.launcher.mem_gb=1"]
 
 

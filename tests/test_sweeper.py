@@ -22,8 +22,9 @@ from eval.sweeper import PlannedRun, Planner, check_launched
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["dataset=sim", "dataset.n_steps=300", "output.plots=false"]
-#: Metrics that are timings (differ between any two runs) or where the run happened.
-TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s"}
+#: Metrics that are timings (differ between any two runs), and file sizes (steps.csv has the
+#: time of each step).
+TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s", "files"}
 
 
 def run_py(*args: str, cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess[str]:
