@@ -58,6 +58,53 @@ def one_batch(root: Path, cfgs: list[dict]) -> tuple[float, float]:
     return wall / len(runs), filt / len(runs)
 
 
+def breakdown(root: Path, particles: int, n: int = 20) -> None:
+    """Thread CPU time per run of each step outside the filter (median of ``n`` calls): less
+    sensitive to other processes than wall time."""
+    from estimators.run import clean_rows, run_filter
+    from eval import runner, wiring
+    from eval.batch import _hydra_files
+    from eval.results import save_run
+
+    cfg = configs(1, particles)[0]
+    episode = wiring.build_dataset(cfg["dataset"])
+    est = wiring.build_estimator(cfg, episode)
+    prior = wiring.build_prior(cfg["start"], episode)
+    est.prepare()
+    fr = run_filter(est, t=episode.t, dt=episode.dt, controls=episode.controls,
+                    measurements=episode.measurements, prior=prior,
+                    rng=runner.make_rng(0))  # fmt: skip
+    m, steps = runner.summarize(cfg, episode, fr, est.state_space.pose_indices)
+    arrays = runner.belief_arrays(episode, fr, est.state_space.pose_indices)
+    result = runner.RunResult(metrics={**m, "config": cfg}, steps=steps, arrays=arrays)
+    parts = {
+        "validate_config": lambda: wiring.validate_config(cfg),
+        "build_estimator + prior": lambda: (
+            wiring.build_estimator(cfg, episode),
+            wiring.build_prior(cfg["start"], episode),
+        ),
+        "prepare (kernels, once warm)": est.prepare,
+        "clean measurement rows": lambda: [clean_rows(r) for r in episode.measurements],
+        "summarize (metrics, steps table)": lambda: runner.summarize(
+            cfg, episode, fr, est.state_space.pose_indices
+        ),
+        "belief_arrays": lambda: runner.belief_arrays(episode, fr, est.state_space.pose_indices),
+        "save_run (3 files)": lambda: save_run(result, root / "bd"),
+        ".hydra files": lambda: _hydra_files(root / "bd", cfg, ["seed=0"]),
+    }
+    total = 0.0
+    for name, fn in parts.items():
+        times = []
+        for _ in range(n):
+            t0 = time.thread_time()
+            fn()
+            times.append(time.thread_time() - t0)
+        med = statistics.median(times)
+        total += med
+        print(f"  {name:34s} {med * 1e3:7.2f} ms CPU")
+    print(f"  {'sum':34s} {total * 1e3:7.2f} ms CPU per run")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=100)
@@ -81,9 +128,11 @@ def main() -> None:
                 f"repeat {r + 1}: {args.runs} runs, wall {wall * 1e3:.1f} ms/run, filter "
                 f"{filt * 1e3:.1f} ms/run, overhead {(wall - filt) * 1e3:.1f} ms/run"
             )
+        print("per-run steps outside the filter (thread CPU time, median of 20):")
+        breakdown(root, args.particles)
     over = statistics.median(w - f for w, f in rows)
     print(
-        f"median overhead beyond the filter: {over * 1e3:.1f} ms/run "
+        f"median overhead beyond the filter: {over * 1e3:.1f} ms/run wall "
         f"({args.particles} particles, default dataset, {args.runs} runs per batch)"
     )
 
