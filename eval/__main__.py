@@ -85,6 +85,16 @@ if __name__ == "__main__":
     from eval.overrides import cli_guard
 
     cli_guard(sys.argv[1:])  # unknown group options and keys: one line, exit 2 (not Hydra's 1)
+    for tok in sys.argv[1:]:
+        key, _, value = tok.partition("=")
+        if key.lstrip("+") == "hydra.sweeper.runs_per_job" and not (
+            value.isdigit() and int(value) >= 1
+        ):
+            print(
+                f"error: hydra.sweeper.runs_per_job must be an integer >= 1, got {value!r}",
+                file=sys.stderr,
+            )
+            sys.exit(2)
     from eval import sweeper
 
     sweeper.LAST_OUTCOME = None

@@ -258,3 +258,14 @@ def test_batch_records_a_failure_and_goes_on(tmp_path: Path) -> None:
     ]
     paths = write_report(tmp_path)
     assert paths.n_runs == 2 and "## Failed runs" in paths.markdown.read_text()
+
+
+def test_bad_runs_per_job_is_one_line_exit_2(tmp_path: Path) -> None:
+    for bad in ("0", "-3", "many"):
+        proc = sweep(tmp_path / "s", "particles=10", f"hydra.sweeper.runs_per_job={bad}", *SMALL,
+                     cwd=tmp_path)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.strip() == (
+            f"error: hydra.sweeper.runs_per_job must be an integer >= 1, got {bad!r}"
+        )
+    assert not (tmp_path / "s").exists()
