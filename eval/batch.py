@@ -55,8 +55,7 @@ def run_one(
         if status.skip:
             print(f"skipped: {out_dir} already holds a finished run of this config")
             return status.path_rmse
-        if status.note:
-            print(status.note, file=sys.stderr)
+        # (a finished run of another config there: the sweeper printed the note)
     if output.get("progress", "auto") == "auto":
         output["progress"] = False  # one sweep-level bar (eval.sweep) instead of one per run
     clear_failure(out_dir)

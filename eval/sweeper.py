@@ -71,6 +71,7 @@ class Planner:
         self.parser = OverridesParser.create(config_loader=config_loader)
         self._bases: dict[tuple[Any, ...], _Base] = {}
         self._groups: dict[str, bool] = {}
+        self._parsed: dict[str, Any] = {}
         self.compositions = 0  # full Hydra compositions done (one per structural variant)
         raw = OmegaConf.to_container(master_config.hydra.sweep, resolve=False)
         assert isinstance(raw, dict)
@@ -79,6 +80,15 @@ class Planner:
         #: its position in the sweep: dropping finished runs would renumber the rest.
         self.stable_dirs = "hydra.job.num" not in subdir and "hydra.job.id" not in subdir
         self.sweep_dir = Path(str(master_config.hydra.sweep.dir))
+
+    def _parse(self, overrides: Sequence[str]) -> list[Any]:
+        """Hydra's parsed overrides; each distinct string is parsed once (a sweep repeats
+        the same few values across thousands of combinations)."""
+        missing = [s for s in overrides if s not in self._parsed]
+        if missing:
+            for s, ov in zip(missing, self.parser.parse_overrides(missing), strict=True):
+                self._parsed[s] = ov
+        return [self._parsed[s] for s in overrides]
 
     def _is_value(self, ov: Any) -> bool:
         """Whether ``ov`` is a plain ``key=value`` change of a config value (not a group)."""
@@ -96,7 +106,7 @@ class Planner:
 
     def compose(self, overrides: Sequence[str]) -> tuple[Path, dict[str, Any]]:
         """Run directory and resolved task config of one combination."""
-        parsed = self.parser.parse_overrides(list(overrides))
+        parsed = self._parse(overrides)
         values = [ov for ov in parsed if self._is_value(ov)]
         structure = tuple(ov.input_line for ov in parsed if not self._is_value(ov))
         key = (structure, tuple(sorted(ov.key_or_group for ov in values)))

@@ -82,6 +82,12 @@ def main() -> None:
         make_runs(args.dir, args.runs)
         print(f"built {args.runs} run directories in {time.perf_counter() - t0:.1f} s")
         target = args.dir / "sweep"
+    took, rss, code = measure_report(target)
+    print(f"report of {target}: {took:.1f} s wall, peak RSS {rss:.0f} MB (exit {code})")
+
+
+def measure_report(target: Path) -> tuple[float, float, int]:
+    """``python -m eval.report TARGET`` in a fresh process: (wall s, peak RSS MB, exit code)."""
     proc = subprocess.run(
         [sys.executable, "-c", _MEASURE, str(target)],
         cwd=REPO, env=env(), capture_output=True, text=True,
@@ -90,7 +96,7 @@ def main() -> None:
     if line is None:
         sys.exit(f"the report failed: {proc.stderr[-2000:]}")
     _, took, rss, code = line.split()
-    print(f"report of {target}: {float(took):.1f} s wall, peak RSS {rss} MB (exit {code})")
+    return float(took), float(rss), int(code)
 
 
 if __name__ == "__main__":

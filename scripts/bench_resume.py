@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -29,8 +30,10 @@ FIG6 = [
 ]
 
 
-def sweep(sweep_dir: Path) -> tuple[float, str]:
+def sweep(sweep_dir: Path) -> tuple[float, float, str]:
+    """Wall time, CPU time (user + system, the process and its workers) and summary line."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-m", "eval", "-m", *FIG6, f"hydra.sweep.dir={sweep_dir}"],
@@ -40,10 +43,12 @@ def sweep(sweep_dir: Path) -> tuple[float, str]:
         text=True,
     )
     took = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         sys.exit(f"the sweep failed ({proc.returncode}): {proc.stderr[-2000:]}")
     summary = next((ln for ln in proc.stdout.splitlines() if ln.startswith("sweep: ")), "")
-    return took, summary
+    return took, cpu, summary
 
 
 def main() -> None:
@@ -51,14 +56,18 @@ def main() -> None:
     ap.add_argument("--sweep-dir", type=Path, default=REPO / "outputs" / "sweeps" / "fig6")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    first, summary = sweep(args.sweep_dir)
-    print(f"first (completes the sweep): {first:.2f} s  [{summary}]")
-    times = []
+    first, cpu, summary = sweep(args.sweep_dir)
+    print(f"first (completes the sweep): {first:.2f} s wall, {cpu:.2f} s CPU  [{summary}]")
+    times, cpus = [], []
     for i in range(args.repeats):
-        took, summary = sweep(args.sweep_dir)
+        took, cpu, summary = sweep(args.sweep_dir)
         times.append(took)
-        print(f"repeat {i + 1}: {took:.2f} s  [{summary}]")
-    print(f"median repeat of the finished 140-run sweep: {statistics.median(times):.2f} s")
+        cpus.append(cpu)
+        print(f"repeat {i + 1}: {took:.2f} s wall, {cpu:.2f} s CPU  [{summary}]")
+    print(
+        f"median repeat of the finished 140-run sweep: {statistics.median(times):.2f} s wall, "
+        f"{statistics.median(cpus):.2f} s CPU (user + system)"
+    )
 
 
 if __name__ == "__main__":

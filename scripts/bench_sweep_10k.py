@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -52,14 +51,11 @@ def main() -> None:
     print(f"sweep of {n_runs} runs: {sweep_s:.1f} s wall (exit {proc.returncode}) [{summary}]")
     if proc.returncode not in (0, 1):
         sys.exit(proc.stderr[-2000:])
-    t0 = time.perf_counter()
-    rep = subprocess.run(
-        [sys.executable, "-m", "eval.report", str(args.sweep_dir)],
-        cwd=REPO, env=env, capture_output=True, text=True,
-    )  # fmt: skip
-    report_s = time.perf_counter() - t0
-    rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    print(f"report: {report_s:.1f} s wall, peak RSS {rss_mb:.0f} MB (exit {rep.returncode})")
+    sys.path.insert(0, str(REPO / "scripts"))
+    from bench_report import measure_report
+
+    report_s, rss_mb, code = measure_report(args.sweep_dir)
+    print(f"report: {report_s:.1f} s wall, peak RSS {rss_mb:.0f} MB (exit {code})")
     print(f"sweep + report: {(sweep_s + report_s) / 60:.1f} min for {n_runs} runs")
     if args.seeds != 100:
         print(f"(a slice: {args.seeds} of 100 seeds)")
