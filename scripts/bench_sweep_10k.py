@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -44,11 +45,18 @@ def main() -> None:
         "hydra.callbacks.sweep.report=false", f"hydra.sweep.dir={args.sweep_dir}",
     ]  # fmt: skip
     print("$ " + " ".join(cmd[1:]), flush=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
     sweep_s = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary = next((ln for ln in proc.stdout.splitlines() if ln.startswith("sweep: ")), "")
-    print(f"sweep of {n_runs} runs: {sweep_s:.1f} s wall (exit {proc.returncode}) [{summary}]")
+    print(
+        f"sweep of {n_runs} runs: {sweep_s:.1f} s wall, {cpu:.1f} s CPU (user + system, "
+        f"workers included; {cpu / n_runs * 1e3:.0f} ms per run) (exit {proc.returncode}) "
+        f"[{summary}]"
+    )
     if proc.returncode not in (0, 1):
         sys.exit(proc.stderr[-2000:])
     sys.path.insert(0, str(REPO / "scripts"))

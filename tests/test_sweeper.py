@@ -86,6 +86,17 @@ def test_planner_configs_and_dirs_equal_full_composition(tmp_path: Path) -> None
             assert plan.config == task_config(full), job
             assert plan.out_dir == tmp_path / str(full.hydra.sweep.subdir), job
             assert not plan.finished
+        # a config with an interpolation takes the general path (a copy of Hydra's config,
+        # Hydra's own override code, then resolving): the interpolation follows the seed
+        grid2 = ["+tag=${seed}", "seed=0,3", "particles=10,20", "start=known"]
+        planner2 = Planner(loader, master)
+        plans2 = planner2.plan(_jobs(grid2))
+        assert planner2.compositions == 1
+        for job, plan in zip(_jobs(grid2), plans2, strict=True):
+            full = loader.load_sweep_config(master, job)
+            assert plan.config == task_config(full), job
+            assert plan.out_dir == tmp_path / str(full.hydra.sweep.subdir), job
+        assert [p.config["tag"] for p in plans2] == [0, 0, 3, 3]
     # the values are Hydra's parsed values (ints stay ints, null is None)
     assert {type(p.config["particles"]) for p in plans} == {int}
     assert {p.config["resample_threshold"] for p in plans} == {None, 0.5}
