@@ -3,11 +3,13 @@
     python scripts/bench_sweep_10k.py [--seeds 100] [--n-jobs 2] [--runs-per-job 50]
                                       [--sweep-dir outputs/sweeps/big]
 
-4 resamplers x 4 extractors x 7 particle counts (10 ... 1000) x ``--seeds`` seeds (100: 11,200
+4 resamplers x 3 extractors x 9 particle counts (10 ... 1000) x ``--seeds`` seeds (100: 10,800
 runs) through the joblib launcher, batched (``hydra.sweeper.runs_per_job``), report disabled
 during the sweep; then the report on its own (``python -m eval.report``). Prints the sweep's
-wall time, the report's wall time and the report's peak memory (maximum resident set size of
-its process). With fewer ``--seeds`` it measures a slice of the sweep (and says so).
+wall and CPU time, the report's wall time and the report's peak memory (maximum resident set
+size of its process). With fewer ``--seeds`` it measures a slice of the sweep (and says so).
+``subtractive_exact`` is left out: it is the O(N^2) reference of the subtractive extractor
+(tens of seconds for one 500-particle run), there to test the fast one against.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 GRID = [
     "resampler=multinomial,systematic,stratified,residual",
-    "extractor=max_weight,mean,subtractive,subtractive_exact",
-    "particles=10,20,50,100,200,500,1000",
+    "extractor=max_weight,mean,subtractive",
+    "particles=10,20,30,50,100,200,300,500,1000",
 ]
 
 
@@ -36,7 +38,7 @@ def main() -> None:
     ap.add_argument("--sweep-dir", type=Path, default=REPO / "outputs" / "sweeps" / "big")
     args = ap.parse_args()
     env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
-    n_runs = 4 * 4 * 7 * args.seeds
+    n_runs = 4 * 3 * 9 * args.seeds
     cmd = [
         sys.executable, "-m", "eval", "-m",
         "hydra/launcher=joblib", f"hydra.launcher.n_jobs={args.n_jobs}",
