@@ -23,6 +23,40 @@ seed: 0
 # resample only when ESS < f * particles.
 resample_threshold: null
 
+# Robustness techniques of the particle filter (numpy path; docs/explanation/pf-robustness.md).
+# All off by default: the report's filter. The presets for the better models turn some on.
+pf:
+  # Gaussian-kernel roughening after resampling, bandwidth = scale x the optimal
+  # (4 / (N (d + 2)))^(1 / (d + 4)) of the cloud's own covariance (Musso et al. 2001).
+  regularisation:
+    enabled: false
+    scale: 1.0
+    dims: null           # state dimensions to jitter; null = all
+    shrink: false        # Liu-West shrinkage towards the mean: the cloud keeps its covariance
+  # Progressive correction (Oudjane & Musso 2000): an update that would drop the ESS below
+  # ess_fraction x N is applied in stages, resampling and roughening between them.
+  tempering:
+    enabled: false
+    ess_fraction: 0.5
+    max_stages: 8
+  # KLD-sampling (Fox 2003): the count adapts at each resampling, between min and max.
+  kld:
+    enabled: false
+    epsilon: 0.05        # KL bound
+    delta: 0.01          # probability the bound fails
+    bin_size: [0.1, 0.1, 0.1]   # m, m, rad
+    min_particles: 100
+    max_particles: null  # null = particles
+    batch: 50
+  # Sensor resetting (Lenser & Veloso 2000): particles drawn from the measurement itself.
+  resetting:
+    init_fraction: 0.0   # unknown start: fraction drawn from the first measurement (0 = off)
+    reset: false         # replace reset_fraction of the cloud when it is inconsistent with the data
+    reset_fraction: 0.1
+    threshold: 20.0      # nats by which measurement-drawn states must explain the data better
+    probe: 100           # states drawn from the measurement for that test
+    heading_std: 0.0     # rad added to the headings of states drawn at a reset
+
 output:
   plots: true          # write trajectory.png and error.png
   snapshot_every: 50   # keep the belief every N steps for the trajectory plot

@@ -108,6 +108,9 @@ class StepOutput:
     #: NaN otherwise), and its degrees of freedom (rows used x measurement dimension).
     nis: float = float("nan")
     nis_dof: int = 0
+    #: Particles carried into the next step (particle filters; 0 otherwise). Constant unless
+    #: the particle count adapts (KLD-sampling).
+    particle_count: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -58,8 +58,12 @@ import numpy as np
 from estimators import extraction, resampling
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
 from estimators.extraction import Extractor, max_weight
+from estimators.kld import KLDSampling
 from estimators.recovery import Recovery
+from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
+from estimators.resetting import Resetting, can_invert
+from estimators.tempering import Tempering, next_exponent
 from estimators.weights import ess, normalize
 from models.base import POSE_SPACE, MeasurementModel, MotionModel, StateSpace
 from models.errors import EstimationError
@@ -168,6 +172,21 @@ class ParticleFilter:
     recovery : Recovery or None
         What to do with a degenerate or lost belief (:mod:`estimators.recovery`); ``None``:
         drop a degenerate update and keep the weights.
+    regularisation : Regularisation or None
+        Gaussian-kernel roughening after each resampling (:mod:`estimators.regularisation`);
+        the reported covariance is then the regularised density's. ``None``: off.
+    tempering : Tempering or None
+        Progressive correction of updates that would collapse the ESS
+        (:mod:`estimators.tempering`). ``None``: off.
+    kld : KLDSampling or None
+        Adaptive particle count at each resampling (:mod:`estimators.kld`); the filter starts
+        with ``num_particles``. ``None``: a fixed count.
+    resetting : Resetting or None
+        Measurement-driven initialisation and sensor resetting (:mod:`estimators.resetting`);
+        needs a measurement model with ``invert``. ``None``: off.
+
+    The four techniques run on the numpy path (a filter using any of them never takes the
+    compiled path); all default to off, which is the report's filter.
     """
 
     motion: MotionModel
@@ -178,6 +197,10 @@ class ParticleFilter:
     resample_threshold: float | None = None
     compiled: bool | str = "auto"
     recovery: Recovery | None = None
+    regularisation: Regularisation | None = None
+    tempering: Tempering | None = None
+    kld: KLDSampling | None = None
+    resetting: Resetting | None = None
     _particles: FloatArray = field(init=False, repr=False)
     _log_weights: FloatArray = field(init=False, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -199,6 +222,27 @@ class ParticleFilter:
         reason = compiled_support(self.motion, self.measurement, self.resampler, self.extractor)
         if reason is None and self.recovery is not None and self.recovery.inject:
             reason = "recovery=augmented (its injection runs between steps)"
+        if (
+            self.resetting is not None
+            and self.resetting.active
+            and not can_invert(self.measurement)
+        ):
+            raise EstimationError(
+                f"resetting needs a measurement model that can invert its measurement; "
+                f"{type(self.measurement).__name__} has no invert()"
+            )
+        techniques = [
+            name
+            for name, on in (
+                ("regularisation", self.regularisation is not None),
+                ("tempering", self.tempering is not None),
+                ("kld", self.kld is not None),
+                ("resetting", self.resetting is not None and self.resetting.active),
+            )
+            if on
+        ]
+        if reason is None and techniques:
+            reason = f"{', '.join(techniques)} (numpy path only)"
         if self.compiled is True and reason is not None:
             raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
         self._compiled_reason = reason
@@ -254,13 +298,16 @@ class ParticleFilter:
     def set_belief(self, particles: FloatArray, log_weights: FloatArray) -> None:
         """Replace the belief (both paths); log-weights are normalised here."""
         p = np.asarray(particles, dtype=np.float64)
-        if p.shape != (self.num_particles, self.state_space.dim):
+        varying = self.kld is not None and not self._use_compiled
+        if varying and p.ndim == 2 and p.shape[0] >= 1 and p.shape[1] == self.state_space.dim:
+            pass
+        elif p.shape != (self.num_particles, self.state_space.dim):
             raise EstimationError(
                 f"set_belief: particles must be {(self.num_particles, self.state_space.dim)}"
             )
         w, lse = normalize(np.asarray(log_weights, dtype=np.float64))
         if not np.isfinite(lse):
-            w = np.full(self.num_particles, 1.0 / self.num_particles)
+            w = np.full(p.shape[0], 1.0 / p.shape[0])
         lw = np.log(np.maximum(w, np.finfo(float).tiny))
         if not self._use_compiled:
             self._particles = p.copy()
@@ -294,6 +341,8 @@ class ParticleFilter:
         self._rng = rng
         if self.recovery is not None:
             self.recovery.reset()
+        if self.resetting is not None:
+            self.resetting.start(prior.kind == "unknown")
         particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         self._last_weights = np.full(n, 1.0 / n)
         if not self._use_compiled:
@@ -320,15 +369,33 @@ class ParticleFilter:
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
         if self._use_compiled:
             return self._step_compiled(dt, control, measurement)
-        n = self.num_particles
         self._particles = self.motion.sample(self._particles, control, dt, self._rng)
+        n = len(self._particles)
         updated = recovered = False
         log_lik = float("nan")
         if len(measurement):
-            candidate = self._log_weights + self.measurement.log_likelihood(
-                measurement, self._particles
-            )
+            ll = self.measurement.log_likelihood(measurement, self._particles)
+            if self.resetting is not None:
+                self._particles, ll, action = self.resetting.before_update(
+                    self._particles,
+                    self._log_weights,
+                    ll,
+                    measurement,
+                    self.measurement,
+                    self.state_space,
+                    self._rng,
+                )
+                # A reset repairs a lost belief (counted in ``recoveries``); the
+                # initialisation from the first measurement is part of the start.
+                recovered = action == "reset"
+            candidate = self._log_weights + ll
             w, lse = normalize(candidate)
+            if (
+                np.isfinite(lse)
+                and self.tempering is not None
+                and self.tempering.needed(self._log_weights, ll)
+            ):
+                w, lse = self._tempered_update(ll, measurement)
             if np.isfinite(lse):
                 self._log_weights = np.log(np.maximum(w, np.finfo(float).tiny))
                 updated = True
@@ -349,10 +416,10 @@ class ParticleFilter:
         if updated and (
             self.resample_threshold is None or sample_size < self.resample_threshold * n
         ):
-            ancestors = self.resampler(self._rng, w, n)
-            self._particles = self._particles[ancestors]
-            self._log_weights = np.full(n, -np.log(n))
+            self._resample(w, cov)
             resampled = True
+            if self.regularisation is not None:
+                cov = self.regularisation.inflate(cov, len(self._particles), self.state_space)
         if self.recovery is not None and updated:
             self._particles, injected = self.recovery.after_update(
                 self._particles, log_lik, resampled, estimate, self.state_space, self._rng
@@ -369,7 +436,60 @@ class ParticleFilter:
             updated=updated,
             log_likelihood=log_lik,
             recovered=recovered,
+            particle_count=len(self._particles),
         )
+
+    def _resample(self, weights: FloatArray, cov: FloatArray) -> None:
+        """Resample (KLD-sampling's adaptive count if set), then roughen (if set) with the
+        kernel of the pre-resampling covariance ``cov``; weights become uniform."""
+        if self.kld is not None:
+            self._particles = self.kld.resample(
+                self._rng, self._particles, weights, self.state_space
+            )
+        else:
+            ancestors = self.resampler(self._rng, weights, len(self._particles))
+            self._particles = self._particles[ancestors]
+        if self.regularisation is not None:
+            self._particles = self.regularisation.jitter(
+                self._particles, cov, self.state_space, self._rng
+            )
+        m = len(self._particles)
+        self._log_weights = np.full(m, -np.log(m))
+
+    def _tempered_update(self, log_lik: FloatArray, rows: FloatArray) -> tuple[FloatArray, float]:
+        """Progressive correction (:mod:`estimators.tempering`): the likelihood in stages,
+        resampling and roughening between them. Returns the final normalised weights and the
+        summed stage log-normalisers (``-inf`` if a stage degenerates)."""
+        assert self.tempering is not None
+        # Between stages the kernel shrinks towards the mean (Liu-West), so the moves keep the
+        # intermediate cloud's covariance instead of widening it before the next stage.
+        scale = 1.0 if self.regularisation is None else self.regularisation.scale
+        dims = None if self.regularisation is None else self.regularisation.dims
+        kernel = Regularisation(scale=scale, dims=dims, shrink=True)
+        n = len(self._particles)
+        target = self.tempering.ess_fraction * n
+        lw, ll = self._log_weights, log_lik
+        remaining, total = 1.0, 0.0
+        for stage in range(self.tempering.max_stages):
+            last = stage == self.tempering.max_stages - 1
+            a = remaining if last else next_exponent(lw, ll, remaining, target)
+            w, lse = normalize(lw + a * ll)
+            if not np.isfinite(lse):
+                return w, -np.inf
+            total += lse - float(np.log(np.sum(np.exp(lw - lw.max())))) - float(lw.max())
+            remaining -= a
+            if remaining <= 1e-12 or last:
+                return w, total
+            cov = self.state_space.weighted_cov(
+                self._particles, w, self.state_space.weighted_mean(self._particles, w)
+            )
+            ancestors = self.resampler(self._rng, w, n)
+            self._particles = kernel.jitter(
+                self._particles[ancestors], cov, self.state_space, self._rng
+            )
+            lw = np.full(n, -np.log(n))
+            ll = self.measurement.log_likelihood(rows, self._particles)
+        return w, total  # pragma: no cover (the last stage returns)
 
     def snapshot(self) -> Snapshot:
         if self._use_compiled:

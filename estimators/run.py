@@ -40,6 +40,9 @@ class FilterResult:
     runtime_s: float = 0.0  #: total estimator time (s), excluding set-up and I/O
     nis: FloatArray | None = None  #: (T,) NIS of the step's update (NaN: none / not a KF)
     nis_dof: np.ndarray | None = None  #: (T,) int degrees of freedom of ``nis``
+    #: (T,) int particles after each step (0: not a particle filter); ``None`` when the
+    #: estimator ran its whole-episode path (a fixed count).
+    particle_count: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -86,6 +89,7 @@ def run_filter(
     recovered = np.zeros(n, dtype=bool)
     nis = np.full(n, np.nan)
     nis_dof = np.zeros(n, dtype=np.int64)
+    particle_count = np.zeros(n, dtype=np.int64)
     snapshots: dict[int, Snapshot] = {}
     rows = [clean_rows(m) for m in measurements]
     start = time.perf_counter()
@@ -117,6 +121,7 @@ def run_filter(
         recovered[k] = out.recovered
         nis[k] = getattr(out, "nis", np.nan)
         nis_dof[k] = getattr(out, "nis_dof", 0)
+        particle_count[k] = getattr(out, "particle_count", 0)
         if snapshot_every > 0 and (k % snapshot_every == 0 or k == n - 1):
             snapshots[k] = estimator.snapshot()
         if progress is not None:
@@ -135,4 +140,5 @@ def run_filter(
         runtime_s=float(step_time.sum()),
         nis=nis,
         nis_dof=nis_dof,
+        particle_count=None if episode is not None else particle_count,
     )

@@ -82,6 +82,9 @@ def summarize(
             if ok
         )
     )
+    counts = fr.particle_count
+    if is_pf and (counts is None or not np.any(counts)):
+        counts = np.full(fr.n_steps, int(cfg["particles"]), dtype=np.int64)
     m: dict[str, Any] = {
         "estimator": est_name,
         "dataset": episode.name,
@@ -120,6 +123,7 @@ def summarize(
         "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
         "n_updates": int(fr.updated.sum()),
         "mean_ess": float(np.nanmean(fr.ess)) if is_pf else None,
+        "mean_particle_count": float(np.mean(counts)) if is_pf and counts is not None else None,
         "recoveries": int(fr.recovered.sum()),
         "runtime_s": fr.runtime_s,
         "step_time_mean_ms": float(np.mean(fr.step_time) * 1e3),
@@ -138,6 +142,9 @@ def summarize(
             "heading_error": head_err,
             "nees": nees,
             "ess": fr.ess,
+            "particle_count": (
+                counts if is_pf and counts is not None else np.zeros(fr.n_steps, dtype=np.int64)
+            ),
             "resampled": fr.resampled,
             "updated": fr.updated,
             "log_likelihood": fr.log_likelihood,

@@ -27,8 +27,12 @@ from datasets.simulate import SimConfig, simulate_episode
 from datasets.types import Episode
 from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
+from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
 from estimators.recovery import Recovery, Region
+from estimators.regularisation import Regularisation
+from estimators.resetting import Resetting
+from estimators.tempering import Tempering
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.measurement import LidarFrameMeasurement, SeedPylonMeasurement
@@ -371,6 +375,60 @@ def build_recovery(params: dict[str, Any] | None, region_points: Any) -> Recover
     return construct(Recovery, {**p, **fixed}, f"recovery ({name})", region=region)
 
 
+#: The ``pf`` block: the particle filter's robustness techniques (numpy path), each a
+#: sub-block whose ``enabled`` key (``resetting``: ``init_fraction > 0`` or ``reset``) turns it
+#: on; see docs/explanation/pf-robustness.md.
+PF_TECHNIQUES: dict[str, type] = {
+    "regularisation": Regularisation,
+    "tempering": Tempering,
+    "kld": KLDSampling,
+    "resetting": Resetting,
+}
+
+
+def build_pf_techniques(params: dict[str, Any] | None, particles: int) -> dict[str, Any]:
+    """``{technique: object}`` of the enabled ``pf`` sub-blocks (keyword arguments of
+    :class:`~estimators.particle_filter.ParticleFilter`); ``None`` params: none."""
+    if params is None:
+        return {}
+    if not isinstance(params, dict):
+        raise ConfigError(f"pf: expected a block of techniques, got {params!r}")
+    unknown = sorted(set(params) - set(PF_TECHNIQUES))
+    if unknown:
+        raise ConfigError(f"pf: unknown key(s) {unknown}; valid: {sorted(PF_TECHNIQUES)}")
+    out: dict[str, Any] = {}
+    for name, cls in PF_TECHNIQUES.items():
+        block = params.get(name)
+        if block is None:
+            continue
+        if not isinstance(block, dict):
+            raise ConfigError(f"pf.{name}: expected a block of options, got {block!r}")
+        p = dict(block)
+        if name != "resetting":
+            enabled = p.pop("enabled", False)
+            if not isinstance(enabled, bool):
+                raise ConfigError(f"pf.{name}.enabled must be true or false, got {enabled!r}")
+        if name == "kld":
+            if p.get("max_particles") is None:
+                p["max_particles"] = particles
+            if "bin_size" in p:
+                p["bin_size"] = number_list(p["bin_size"], 3, "pf.kld.bin_size", "[m, m, rad]")
+        if name == "regularisation" and p.get("dims") is not None:
+            dims = p["dims"]
+            if not isinstance(dims, list | tuple) or not all(
+                isinstance(i, int) and not isinstance(i, bool) for i in dims
+            ):
+                raise ConfigError(f"pf.regularisation.dims must be a list of indices, got {dims!r}")
+            p["dims"] = tuple(dims)
+        obj = construct(cls, p, f"pf.{name}")
+        if name == "resetting":
+            if obj.active:
+                out[name] = obj
+        elif enabled:
+            out[name] = obj
+    return out
+
+
 def number_list(value: Any, n: int, key: str, what: str) -> tuple[float, ...]:
     """``value`` as ``n`` finite floats, or a :class:`ConfigError` naming ``key``."""
     if not isinstance(value, list | tuple) or len(value) != n or not all(map(_is_number, value)):
@@ -443,6 +501,7 @@ def validate_config(cfg: dict[str, Any]) -> None:
         build_likelihood(cfg["likelihood"], dummy)
     if cfg.get("recovery") is not None:
         build_recovery(cfg["recovery"], [[0.0, 0.0], [1.0, 1.0]])
+    build_pf_techniques(cfg.get("pf"), particles)
     output = cfg.get("output") or {}
     every = output.get("snapshot_every", 50)
     if not isinstance(every, int) or isinstance(every, bool) or every < 0:
@@ -480,6 +539,8 @@ class Parts:
     #: Keyword options of the extractor (``extractor.radius`` for ``subtractive``).
     extractor_options: dict[str, Any] = field(default_factory=dict)
     recovery: Recovery | None = None
+    #: The enabled robustness techniques of the ``pf`` block (:func:`build_pf_techniques`).
+    techniques: dict[str, Any] = field(default_factory=dict)
 
 
 def _estimator_pf(parts: Parts) -> Estimator:
@@ -504,6 +565,7 @@ def _estimator_pf(parts: Parts) -> Estimator:
             resample_threshold=parts.resample_threshold,
             compiled=compiled,
             recovery=parts.recovery,
+            **parts.techniques,
         )
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
@@ -615,7 +677,9 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
     except EstimationError as exc:
         raise ConfigError(str(exc)) from None
     recovery = None
+    techniques: dict[str, Any] = {}
     if est_name in PARTICLE_ESTIMATORS:
+        techniques = build_pf_techniques(cfg.get("pf"), particles)
         every = int((cfg.get("output") or {}).get("snapshot_every", 50))
         n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
         check_particle_memory(particles, motion.state_space.dim, n_snapshots)
@@ -636,5 +700,6 @@ def build_estimator(cfg: dict[str, Any], episode: Episode) -> Estimator:
         options=est_opts,
         extractor_options=ext_opts,
         recovery=recovery,
+        techniques=techniques,
     )
     return builder(parts)

@@ -173,6 +173,22 @@ class MeasurementModel(Protocol):
         ...
 
 
+@runtime_checkable
+class InvertibleMeasurement(Protocol):
+    """A measurement model that can draw states from a measurement (sensor resetting).
+
+    ``invert(rows, states, rng)`` returns the ``(N, d)`` ``states`` with their positions
+    replaced by positions consistent with the ``(K, r)`` rows, given each state's heading and
+    drawn with the measurement's noise; dimensions the measurement says nothing about are kept.
+    The particle filter uses it for measurement-driven initialisation and sensor resetting
+    (:mod:`estimators.resetting`).
+    """
+
+    def invert(self, rows: FloatArray, states: FloatArray, rng: np.random.Generator) -> FloatArray:
+        """States consistent with ``rows`` (see the class docstring)."""
+        ...
+
+
 class GaussianMeasurementModel:
     """Mixin: Gaussian ``log_likelihood`` and wrapped ``residual`` from the row-wise methods.
 

@@ -75,6 +75,12 @@ class SeedPylonMeasurement(GaussianMeasurementModel):
     def noise_cov(self, row: FloatArray) -> FloatArray:
         return np.eye(2) * self.sigma**2
 
+    def invert(self, rows: FloatArray, states: FloatArray, rng: np.random.Generator) -> FloatArray:
+        """States consistent with a pylon reading: ``states`` with their positions replaced by
+        ``landmark - lidar_to_global(reading, yaw) + N(0, sigma^2 I)``, given each state's own
+        yaw (one of the ``(K, 2)`` rows, chosen at random per state; other dimensions kept)."""
+        return _invert_pylon(self, rows, states, rng, global_noise=True)
+
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         # Closed form of the Gaussian for the isotropic case: faster than the generic mixin.
         states = np.asarray(states, dtype=np.float64)
@@ -142,6 +148,12 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
     def noise_cov(self, row: FloatArray) -> FloatArray:
         return np.eye(2) * self.sigma**2
 
+    def invert(self, rows: FloatArray, states: FloatArray, rng: np.random.Generator) -> FloatArray:
+        """States consistent with a lidar reading: ``states`` with their positions replaced by
+        ``landmark - lidar_to_global(reading + N(0, sigma^2 I), yaw)``, given each state's own
+        yaw (one of the ``(K, 2)`` rows, chosen at random per state; other dimensions kept)."""
+        return _invert_pylon(self, rows, states, rng, global_noise=False)
+
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         # Isotropic Gaussian in closed form (equal to the generic mixin, tested).
         states = np.asarray(states, dtype=np.float64)
@@ -151,3 +163,30 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
             r = np.asarray(row[:2])[None, :] - self.predict(states, row)
             total += norm - 0.5 * np.sum(r * r, axis=1) / self.sigma**2
         return total
+
+
+def _invert_pylon(
+    model: SeedPylonMeasurement | LidarFrameMeasurement,
+    rows: FloatArray,
+    states: FloatArray,
+    rng: np.random.Generator,
+    *,
+    global_noise: bool,
+) -> FloatArray:
+    """Shared inversion of the two pylon models (noise in the global or the lidar frame)."""
+    out = np.array(states, dtype=np.float64)
+    z = np.atleast_2d(np.asarray(rows, dtype=np.float64))[:, :2]
+    if z.shape[0] == 0 or out.shape[0] == 0:
+        return out
+    n = out.shape[0]
+    ix, iy, iyaw = model.state_space.pose_indices
+    reading = z[rng.integers(0, z.shape[0], size=n)] if z.shape[0] > 1 else np.repeat(z, n, 0)
+    noise = model.sigma * rng.standard_normal((n, 2))
+    if not global_noise:
+        reading = reading + noise
+    offset = lidar_to_global(reading, out[:, iyaw])
+    if global_noise:
+        offset = offset + noise
+    out[:, ix] = model.landmark[0] - offset[:, 0]
+    out[:, iy] = model.landmark[1] - offset[:, 1]
+    return out

@@ -135,6 +135,31 @@ class RangeBearingMeasurement:
     def noise_cov(self, row: FloatArray) -> FloatArray:
         return np.diag([self.sigma_range**2, self.sigma_bearing**2])
 
+    def invert(self, rows: FloatArray, states: FloatArray, rng: np.random.Generator) -> FloatArray:
+        """Poses consistent with landmark rows, given each state's heading.
+
+        For each of the ``(N, d)`` states one of the ``(K, 3)`` rows is chosen at random; with
+        ``r ~ N(range, sigma_range^2)`` and ``b ~ N(bearing, sigma_bearing^2)`` the position
+        is ``landmark - r (cos(yaw + b), sin(yaw + b))`` for the state's own yaw (states with
+        uniform headings give positions spread around the landmark's circle, each pose
+        consistent with the row). Other dimensions are kept. Weighting the result with
+        :meth:`log_likelihood` of all the rows picks the poses consistent with every row.
+        """
+        out = np.array(states, dtype=np.float64)
+        z = np.atleast_2d(np.asarray(rows, dtype=np.float64))
+        if z.shape[0] == 0 or out.shape[0] == 0:
+            return out
+        n = out.shape[0]
+        ix, iy, iyaw = self.state_space.pose_indices
+        pick = z[rng.integers(0, z.shape[0], size=n)]
+        lm = self._landmark(pick[:, 0])
+        r = np.abs(pick[:, 1] + self.sigma_range * rng.standard_normal(n))
+        b = pick[:, 2] + self.sigma_bearing * rng.standard_normal(n)
+        direction = out[:, iyaw] + b
+        out[:, ix] = lm[:, 0] - r * np.cos(direction)
+        out[:, iy] = lm[:, 1] - r * np.sin(direction)
+        return out
+
     def residual(self, a: FloatArray, b: FloatArray) -> FloatArray:
         r = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
         r = r.copy()

@@ -2,8 +2,10 @@
 # The better models: speed in the state (motion=speed_state) and the lidar predicted in its own
 # frame (measurement=lidar_frame), known start, weighted-mean extraction for the PF. The EKF by
 # default; `estimator=ukf` or `estimator=pf` run the other filters on the same settings.
-# (With `start=unknown` the PF collapses onto a wrong particle on 2 of 3 simulated runs: the
-# 2 cm lidar likelihood is far narrower than the initial cloud's spacing; see README.)
+# The 2 cm lidar likelihood is far narrower than the spacing of a cloud spread over the map, so
+# the PF draws its particles from the first lidar reading at an unknown start, resets part of
+# the cloud whenever it is inconsistent with a reading, and roughens the cloud after each
+# resampling (docs/explanation/pf-robustness.md).
 # `python -m eval experiment=speed_lidar dataset=sim`
 defaults:
   - override /estimator: ekf
@@ -11,3 +13,11 @@ defaults:
   - override /measurement: lidar_frame
   - override /extractor: mean
   - override /start: known
+
+pf:
+  regularisation:
+    enabled: true
+    scale: 0.8
+  resetting:
+    init_fraction: 1.0
+    reset: true

@@ -1,0 +1,74 @@
+"""The ``pf`` config block: every robustness technique off by default (the report's filter),
+the better-model presets turn on what they need, and bad values fail with one clear line."""
+
+from __future__ import annotations
+
+import pytest
+
+from estimators.kld import KLDSampling
+from estimators.particle_filter import ParticleFilter
+from estimators.regularisation import Regularisation
+from estimators.resetting import Resetting
+from estimators.tempering import Tempering
+from eval import wiring
+from eval.robustness import compose
+
+
+def _pf(*overrides: str) -> ParticleFilter:
+    cfg = compose(["dataset=sim", "dataset.n_steps=300", *overrides])
+    est = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+    assert isinstance(est, ParticleFilter)
+    return est
+
+
+def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
+    for overrides in ((), ("experiment=lab4_report",)):
+        pf = _pf(*overrides)
+        assert pf.regularisation is None and pf.tempering is None
+        assert pf.kld is None and pf.resetting is None
+
+
+def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
+    pf = _pf("experiment=speed_lidar", "estimator=pf")
+    assert pf.regularisation == Regularisation(scale=0.8)
+    assert isinstance(pf.resetting, Resetting)
+    assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
+    assert pf.tempering is None and pf.kld is None
+    assert not pf.uses_compiled
+
+
+def test_each_technique_is_an_option() -> None:
+    pf = _pf(
+        "pf.tempering.enabled=true",
+        "pf.tempering.ess_fraction=0.3",
+        "pf.kld.enabled=true",
+        "pf.kld.min_particles=50",
+    )
+    assert pf.tempering == Tempering(ess_fraction=0.3)
+    assert isinstance(pf.kld, KLDSampling)
+    assert pf.kld.min_particles == 50 and pf.kld.max_particles == 1000  # null: particles
+
+
+def test_kalman_filters_ignore_the_block() -> None:
+    cfg = compose(["experiment=speed_lidar", "dataset=sim", "dataset.n_steps=300"])
+    est = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+    assert type(est).__name__ == "EKF"
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("pf.regularisation.scale=-1", "pf.regularisation: regularisation.scale must be > 0"),
+        ("pf.tempering.ess_fraction=2", "pf.tempering: tempering.ess_fraction must be in"),
+        ("pf.kld.min_particles=5000", "pf.kld: kld: need 1 <= min_particles <= max_particles"),
+        ("pf.resetting.threshold=0", "pf.resetting: resetting.threshold must be > 0"),
+        ("+pf.tempering.speed=3", "pf.tempering: unknown key(s) ['speed']"),
+        ("pf.regularisation.enabled=3", "pf.regularisation.enabled must be true or false"),
+    ],
+)
+def test_bad_values_are_one_clear_config_error(override: str, message: str) -> None:
+    cfg = compose(["dataset=sim", override])
+    with pytest.raises(wiring.ConfigError) as exc:
+        wiring.validate_config(cfg)
+    assert message in str(exc.value)
+    assert "\n" not in str(exc.value)
