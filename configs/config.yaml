@@ -56,6 +56,11 @@ pf:
     threshold: 20.0      # nats by which measurement-drawn states must explain the data better
     probe: 100           # states drawn from the measurement for that test
     heading_std: 0.0     # rad added to the headings of states drawn at a reset
+  # Linearised optimal proposal (Doucet et al. 2000): each particle drawn from its own EKF
+  # update towards the measurement, weighted exactly. Gaussian-noise motion models only.
+  proposal:
+    enabled: false
+    fd_step: 1.0e-6      # finite-difference step of the measurement Jacobian
 
 output:
   plots: true          # write trajectory.png and error.png

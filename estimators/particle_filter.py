@@ -59,6 +59,7 @@ from estimators import extraction, resampling
 from estimators.base import FloatArray, Prior, Snapshot, StepOutput
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
+from estimators.proposal import LinearisedProposal
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
@@ -184,8 +185,12 @@ class ParticleFilter:
     resetting : Resetting or None
         Measurement-driven initialisation and sensor resetting (:mod:`estimators.resetting`);
         needs a measurement model with ``invert``. ``None``: off.
+    proposal : LinearisedProposal or None
+        Draw particles from the linearised optimal proposal instead of the motion model on
+        steps with a measurement, with exact weights (:mod:`estimators.proposal`). ``None``:
+        the bootstrap proposal. Not combined with ``tempering``.
 
-    The four techniques run on the numpy path (a filter using any of them never takes the
+    These techniques run on the numpy path (a filter using any of them never takes the
     compiled path); all default to off, which is the report's filter.
     """
 
@@ -201,6 +206,7 @@ class ParticleFilter:
     tempering: Tempering | None = None
     kld: KLDSampling | None = None
     resetting: Resetting | None = None
+    proposal: LinearisedProposal | None = None
     _particles: FloatArray = field(init=False, repr=False)
     _log_weights: FloatArray = field(init=False, repr=False)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -231,6 +237,8 @@ class ParticleFilter:
                 f"resetting needs a measurement model that can invert its measurement; "
                 f"{type(self.measurement).__name__} has no invert()"
             )
+        if self.proposal is not None and self.tempering is not None:
+            raise EstimationError("the linearised proposal and tempering cannot be combined")
         techniques = [
             name
             for name, on in (
@@ -238,6 +246,7 @@ class ParticleFilter:
                 ("tempering", self.tempering is not None),
                 ("kld", self.kld is not None),
                 ("resetting", self.resetting is not None and self.resetting.active),
+                ("proposal", self.proposal is not None),
             )
             if on
         ]
@@ -369,12 +378,24 @@ class ParticleFilter:
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
         if self._use_compiled:
             return self._step_compiled(dt, control, measurement)
-        self._particles = self.motion.sample(self._particles, control, dt, self._rng)
+        proposed = None
+        if self.proposal is not None and len(measurement):
+            proposed = self.proposal.propose(
+                self._particles, control, dt, measurement, self.motion, self.measurement, self._rng
+            )
+        correction: FloatArray | float = 0.0
+        templates = None
+        if proposed is None:
+            self._particles = self.motion.sample(self._particles, control, dt, self._rng)
+        else:
+            if self.resetting is not None and self.resetting.active:
+                templates = self.motion.sample(self._particles, control, dt, self._rng)
+            self._particles, correction = proposed
         n = len(self._particles)
         updated = recovered = False
         log_lik = float("nan")
         if len(measurement):
-            ll = self.measurement.log_likelihood(measurement, self._particles)
+            ll = self.measurement.log_likelihood(measurement, self._particles) + correction
             if self.resetting is not None:
                 self._particles, ll, action = self.resetting.before_update(
                     self._particles,
@@ -384,6 +405,7 @@ class ParticleFilter:
                     self.measurement,
                     self.state_space,
                     self._rng,
+                    templates,
                 )
                 # A reset repairs a lost belief (counted in ``recoveries``); the
                 # initialisation from the first measurement is part of the start.

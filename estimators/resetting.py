@@ -125,13 +125,19 @@ class Resetting:
         measurement: MeasurementModel,
         state_space: StateSpace,
         rng: np.random.Generator,
+        templates: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, str | None]:
         """``(particles, log-likelihoods of the rows at them, what was done)``: ``"init"``,
         ``"reset"`` or ``None`` (nothing replaced).
 
         ``log_lik`` is ``measurement.log_likelihood(rows, particles)`` (the PF computes it
-        anyway); the returned one is recomputed only at the replaced particles.
+        anyway); the returned one is recomputed only at the replaced particles. ``templates``
+        (same shape as ``particles``, default: the particles) are the states whose headings
+        and other dimensions the drawn states take: a PF whose proposal already moved its
+        particles towards the measurement passes motion-model draws, so a lost cloud's
+        headings, bent to explain the reading from the wrong place, are not reused.
         """
+        base = particles if templates is None else templates
         if not can_invert(measurement) or len(rows) == 0:
             return particles, log_lik, None
         inv: InvertibleMeasurement = measurement  # type: ignore[assignment]
@@ -145,8 +151,8 @@ class Resetting:
             w, lse = normalize(log_weights)
             if not np.isfinite(lse):
                 return particles, log_lik, None
-            templates = particles[rng.choice(n, size=self.probe, p=w)]
-            probe = self._draw(rows, templates, inv, state_space, rng)
+            picked = base[rng.choice(n, size=self.probe, p=w)]
+            probe = self._draw(rows, picked, inv, state_space, rng)
             ll_probe = measurement.log_likelihood(rows, probe)
             probe_fit = log_sum_exp(ll_probe) - math.log(self.probe)
             cloud_fit = log_sum_exp(np.log(np.maximum(w, 1e-300)) + log_lik)
@@ -161,8 +167,8 @@ class Resetting:
         out = np.array(particles, dtype=np.float64)
         ll = np.array(log_lik, dtype=np.float64)
         if initialising:
-            out[idx] = inv.invert(rows, out[idx], rng)
+            out[idx] = inv.invert(rows, base[idx], rng)
         else:
-            out[idx] = self._draw(rows, out[idx], inv, state_space, rng)
+            out[idx] = self._draw(rows, base[idx], inv, state_space, rng)
         ll[idx] = measurement.log_likelihood(rows, out[idx])
         return out, ll, "init" if initialising else "reset"

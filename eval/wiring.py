@@ -29,6 +29,7 @@ from estimators import extraction, resampling
 from estimators.base import Estimator, Prior
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
+from estimators.proposal import LinearisedProposal
 from estimators.recovery import Recovery, Region
 from estimators.regularisation import Regularisation
 from estimators.resetting import Resetting
@@ -383,6 +384,7 @@ PF_TECHNIQUES: dict[str, type] = {
     "tempering": Tempering,
     "kld": KLDSampling,
     "resetting": Resetting,
+    "proposal": LinearisedProposal,
 }
 
 

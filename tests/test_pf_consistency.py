@@ -7,11 +7,12 @@ import numpy as np
 
 from estimators.base import Estimator, Prior
 from estimators.ekf import EKF
+from estimators.extraction import mean
 from estimators.particle_filter import ParticleFilter
+from estimators.proposal import LinearisedProposal
 from estimators.regularisation import Regularisation
 from estimators.run import run_filter
 from eval import metrics
-from eval.runner import CHI2_2_HI, CHI2_2_LO
 from models.measurement import LidarFrameMeasurement
 from models.motion import SpeedStateMotion
 
@@ -48,31 +49,35 @@ def _in_bounds(est: Estimator, seed: int) -> float:
         snapshot_every=0,
     )
     nees = metrics.position_nees(fr.means[:, :3], fr.covs[:, :2, :2], truth[:, :3])
-    f = nees[np.isfinite(nees)]
-    return float(np.mean((f >= CHI2_2_LO) & (f <= CHI2_2_HI)))
+    return metrics.fraction_in_chi2_bounds(nees[np.isfinite(nees)], 2)
 
 
-def _pf(regularise: bool) -> ParticleFilter:
+def _pf(scale: float | None, proposal: bool = False) -> ParticleFilter:
     return ParticleFilter(
         motion=MOTION,
         measurement=MEAS,
         num_particles=1000,
+        extractor=mean,
         compiled=False,
-        regularisation=Regularisation(scale=0.8) if regularise else None,
+        regularisation=None if scale is None else Regularisation(scale=scale),
+        proposal=LinearisedProposal() if proposal else None,
     )
 
 
-def test_regularised_pf_is_about_as_consistent_as_the_ekf() -> None:
-    """Measured over seeds 0-4: EKF 0.90-0.98 of the steps inside the two-sided 95 % bounds
-    (mean 0.94), the regularised PF (scale 0.8, 1000 particles) 0.80-0.85 (mean 0.83), the
-    plain bootstrap PF 0.69-0.73 (mean 0.70: overconfident, its cloud collapses to copies).
-    Asserted on seeds 0-2: the regularised PF at >= 0.78 on average, within 0.15 of the EKF's,
-    and above the plain PF's."""
+def test_pf_is_about_as_consistent_as_the_ekf() -> None:
+    """Fraction of steps inside the two-sided 95 % bounds, measured over seeds 0-4 (1000
+    particles, weighted-mean estimate): EKF 0.90-0.98 (mean 0.94); the PF with the linearised
+    proposal and regularisation at 0.8 (the ``speed_lidar`` preset's) 0.95-0.98 (mean 0.97);
+    regularised at 0.8 with the bootstrap proposal 0.84-0.97 (mean 0.91); the plain bootstrap
+    PF 0.79-0.87 (mean 0.81: overconfident, its cloud collapses to copies). Asserted on seeds
+    0-2: the preset's PF >= 0.90 on average and within 0.05 of the EKF's, the regularised
+    bootstrap PF >= 0.85, both above the plain PF."""
     seeds = range(3)
     ekf = np.mean([_in_bounds(EKF(motion=MOTION, measurement=MEAS), s) for s in seeds])
-    reg = np.mean([_in_bounds(_pf(True), s) for s in seeds])
-    plain = np.mean([_in_bounds(_pf(False), s) for s in seeds])
+    preset = np.mean([_in_bounds(_pf(0.8, proposal=True), s) for s in seeds])
+    reg = np.mean([_in_bounds(_pf(0.8), s) for s in seeds])
+    plain = np.mean([_in_bounds(_pf(None), s) for s in seeds])
     assert ekf > 0.85  # the reference filter is consistent on its own model
-    assert reg >= 0.78
-    assert reg >= ekf - 0.15
-    assert plain < reg
+    assert preset >= 0.90 and preset >= ekf - 0.05
+    assert reg >= 0.85
+    assert plain < min(reg, preset)

@@ -7,6 +7,7 @@ import pytest
 
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
+from estimators.proposal import LinearisedProposal
 from estimators.regularisation import Regularisation
 from estimators.resetting import Resetting
 from estimators.tempering import Tempering
@@ -31,6 +32,7 @@ def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
 def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
     pf = _pf("experiment=speed_lidar", "estimator=pf")
     assert pf.regularisation == Regularisation(scale=0.8)
+    assert pf.proposal == LinearisedProposal()
     assert isinstance(pf.resetting, Resetting)
     assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
     assert pf.tempering is None and pf.kld is None

@@ -2,10 +2,11 @@
 # The better models: speed in the state (motion=speed_state) and the lidar predicted in its own
 # frame (measurement=lidar_frame), known start, weighted-mean extraction for the PF. The EKF by
 # default; `estimator=ukf` or `estimator=pf` run the other filters on the same settings.
-# The 2 cm lidar likelihood is far narrower than the spacing of a cloud spread over the map, so
-# the PF draws its particles from the first lidar reading at an unknown start, resets part of
-# the cloud whenever it is inconsistent with a reading, and roughens the cloud after each
-# resampling (docs/explanation/pf-robustness.md).
+# The 2 cm lidar likelihood is far narrower than the spacing of a cloud spread over the map and
+# than the compass's yaw noise at the pylon's range, so the PF draws its particles from the
+# first lidar reading at an unknown start, resets part of the cloud whenever it is inconsistent
+# with a reading, draws each step's particles from the linearised optimal proposal, and
+# roughens the cloud after each resampling (docs/explanation/pf-robustness.md).
 # `python -m eval experiment=speed_lidar dataset=sim`
 defaults:
   - override /estimator: ekf
@@ -18,6 +19,8 @@ pf:
   regularisation:
     enabled: true
     scale: 0.8
+  proposal:
+    enabled: true
   resetting:
     init_fraction: 1.0
     reset: true
