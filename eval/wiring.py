@@ -410,6 +410,14 @@ def build_pf_techniques(params: dict[str, Any] | None, particles: int) -> dict[s
             enabled = p.pop("enabled", False)
             if not isinstance(enabled, bool):
                 raise ConfigError(f"pf.{name}.enabled must be true or false, got {enabled!r}")
+            if not enabled:  # an unused technique: only its key names are checked
+                fields = {f.name for f in dataclasses.fields(cls) if f.init}
+                unknown_keys = sorted(set(p) - fields)
+                if unknown_keys:
+                    raise ConfigError(
+                        f"pf.{name}: unknown key(s) {unknown_keys}; valid: {sorted(fields)}"
+                    )
+                continue
         if name == "kld":
             if p.get("max_particles") is None:
                 p["max_particles"] = particles

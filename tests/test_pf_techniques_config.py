@@ -51,6 +51,15 @@ def test_each_technique_is_an_option() -> None:
     assert pf.kld.min_particles == 50 and pf.kld.max_particles == 1000  # null: particles
 
 
+def test_a_disabled_technique_is_not_validated_against_the_particle_count() -> None:
+    """KLD's default min_particles (100) above particles=20 is fine while KLD is off."""
+    cfg = compose(["dataset=sim", "particles=20"])
+    wiring.validate_config(cfg)
+    cfg = compose(["dataset=sim", "particles=20", "pf.kld.enabled=true"])
+    with pytest.raises(wiring.ConfigError, match="min_particles"):
+        wiring.validate_config(cfg)
+
+
 def test_kalman_filters_ignore_the_block() -> None:
     cfg = compose(["experiment=speed_lidar", "dataset=sim", "dataset.n_steps=300"])
     est = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
@@ -60,16 +69,25 @@ def test_kalman_filters_ignore_the_block() -> None:
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("pf.regularisation.scale=-1", "pf.regularisation: regularisation.scale must be > 0"),
-        ("pf.tempering.ess_fraction=2", "pf.tempering: tempering.ess_fraction must be in"),
-        ("pf.kld.min_particles=5000", "pf.kld: kld: need 1 <= min_particles <= max_particles"),
+        (
+            "pf.regularisation.enabled=true pf.regularisation.scale=-1",
+            "pf.regularisation: regularisation.scale must be > 0",
+        ),
+        (
+            "pf.tempering.enabled=true pf.tempering.ess_fraction=2",
+            "pf.tempering: tempering.ess_fraction must be in",
+        ),
+        (
+            "pf.kld.enabled=true pf.kld.min_particles=5000",
+            "pf.kld: kld: need 1 <= min_particles <= max_particles",
+        ),
         ("pf.resetting.threshold=0", "pf.resetting: resetting.threshold must be > 0"),
         ("+pf.tempering.speed=3", "pf.tempering: unknown key(s) ['speed']"),
         ("pf.regularisation.enabled=3", "pf.regularisation.enabled must be true or false"),
     ],
 )
 def test_bad_values_are_one_clear_config_error(override: str, message: str) -> None:
-    cfg = compose(["dataset=sim", override])
+    cfg = compose(["dataset=sim", *override.split()])
     with pytest.raises(wiring.ConfigError) as exc:
         wiring.validate_config(cfg)
     assert message in str(exc.value)
