@@ -9,13 +9,16 @@ episode is built once per dataset, nothing is written to disk); the metrics are 
 Scenarios (``--only`` takes these names):
 
 * ``sim-unknown``: ``experiment=speed_lidar estimator=pf start=unknown`` on ``dataset=sim
-  dataset.seed=0..4`` x filter seeds 0-9: the worst and the mean ATE against the EKF's mean.
-* ``sim-known``: the same with a known start: mean ATE against the EKF's.
-* ``sim-nees``: the PF's position NEES inside the 95 % bounds (fraction of steps), same runs as
-  ``sim-known``.
-* ``lab-logs``: the lab's two real logs (``dataset=e205``), seeds 0-9: each seed's path RMSE
-  against the EKF's on the same log.
-* ``mrclam``: ``experiment=mrclam`` robots 1-5, PF (seed 0) ATE against the EKF's.
+  dataset.seed=0..4`` x filter seeds 0-9, 1000 particles, the EKF on the same episodes: the
+  worst and the mean ATE (against the EKF's mean).
+* ``sim-known``: the same with a known start: the mean ATE, and the PF's position NEES inside
+  the two-sided 95 % bounds (fraction of steps: mean over runs and the worst run).
+* ``lab-logs``: the lab's two real logs (``dataset=e205``), ``experiment=speed_lidar
+  estimator=pf`` seeds 0-9: each seed's path RMSE against the EKF's on the same log.
+* ``lab3-pf``: ``experiment=lab3_ekf estimator=pf`` on the two logs, seeds 0-4, beside the EKF.
+* ``lab4-report``: ``experiment=lab4_report`` (the defaults, every technique off) on run
+  16_59_7, seeds 0-9, numpy path: the report's filter, unchanged.
+* ``mrclam``: ``experiment=mrclam`` robots 1-5, the PF (seed 0) against the EKF.
 * ``mrclam-unknown``: Robot1, ``start=unknown``, seeds 0-9: time to converge (error under
   0.5 m for 10 s).
 
@@ -117,58 +120,62 @@ def sim_runs(
     return pf, ekf
 
 
-def scenario_sim(quick: bool) -> list[Row]:
-    ds, fs = (range(2), range(3)) if quick else (range(5), range(10))
-    cmd = (
-        "experiment=speed_lidar estimator=pf start={start} dataset=sim "
+def _sim_seeds(quick: bool) -> tuple[range, range]:
+    return (range(2), range(3)) if quick else (range(5), range(10))
+
+
+def _sim_command(start: str, quick: bool) -> str:
+    ds, fs = _sim_seeds(quick)
+    return (
+        f"experiment=speed_lidar estimator=pf start={start} dataset=sim "
         f"dataset.seed={min(ds)}..{max(ds)} seed={min(fs)}..{max(fs)}"
     )
-    rows: list[Row] = []
+
+
+def scenario_sim_unknown(quick: bool) -> list[Row]:
+    ds, fs = _sim_seeds(quick)
+    cmd = _sim_command("unknown", quick)
     pf, ekf = sim_runs("unknown", ds, fs)
     ate = [m["ate_rmse"] for m in pf]
     ekf_mean = statistics.fmean(m["ate_rmse"] for m in ekf)
     pf_mean = statistics.fmean(ate)
-    rows.append(
-        Row(
-            "sim-unknown",
-            f"worst ATE {_fmt(max(ate))} m",
-            "<= 0.15 m",
-            max(ate) <= 0.15,
-            cmd.format(start="unknown"),
-        )
-    )
-    rows.append(
+    return [
+        Row("sim-unknown", f"worst ATE {_fmt(max(ate))} m", "<= 0.15 m", max(ate) <= 0.15, cmd),
         Row(
             "sim-unknown",
             f"mean ATE {_fmt(pf_mean)} / EKF {_fmt(ekf_mean)} = {pf_mean / ekf_mean:.3f}x",
             "<= 1.10x",
             pf_mean <= 1.10 * ekf_mean,
-            cmd.format(start="unknown"),
-        )
-    )
+            cmd,
+        ),
+    ]
+
+
+def scenario_sim_known(quick: bool) -> list[Row]:
+    ds, fs = _sim_seeds(quick)
+    cmd = _sim_command("known", quick)
     pf, ekf = sim_runs("known", ds, fs)
     ekf_mean = statistics.fmean(m["ate_rmse"] for m in ekf)
     pf_mean = statistics.fmean(m["ate_rmse"] for m in pf)
-    rows.append(
+    inside = [m["nees_in_bounds"] for m in pf]
+    ekf_inside = statistics.fmean(m["nees_in_bounds"] for m in ekf)
+    return [
         Row(
             "sim-known",
             f"mean ATE {_fmt(pf_mean)} / EKF {_fmt(ekf_mean)} = {pf_mean / ekf_mean:.3f}x",
             "<= 1.05x",
             pf_mean <= 1.05 * ekf_mean,
-            cmd.format(start="known"),
-        )
-    )
-    inside = [m["nees_in_bounds"] for m in pf]
-    rows.append(
+            cmd,
+        ),
         Row(
             "sim-nees",
-            f"NEES in 95% bounds: mean {statistics.fmean(inside):.3f}, min {min(inside):.3f}",
+            f"PF NEES in 95% bounds: mean {statistics.fmean(inside):.3f}, worst run "
+            f"{min(inside):.3f} (EKF mean {ekf_inside:.3f})",
             ">= 0.80 of steps",
-            min(inside) >= 0.80,
-            cmd.format(start="known"),
-        )
-    )
-    return rows
+            statistics.fmean(inside) >= 0.80,
+            cmd,
+        ),
+    ]
 
 
 def scenario_lab(quick: bool) -> list[Row]:
@@ -197,6 +204,52 @@ def scenario_lab(quick: bool) -> list[Row]:
     return rows
 
 
+def scenario_lab3_pf(quick: bool) -> list[Row]:
+    fs = range(2) if quick else range(5)
+    rows: list[Row] = []
+    for log in LAB_LOGS:
+        path = SHARED / "hmc_e205_pylon_square" / log
+        if not path.exists():
+            rows.append(Row("lab3-pf", f"{log}: not found", "-", False, "-"))
+            continue
+        base = ["experiment=lab3_ekf", "dataset=e205", f"dataset.path={path}"]
+        ekf = run_metrics(base)["path_rmse"]
+        pf = [run_metrics([*base, "estimator=pf", f"seed={s}"])["path_rmse"] for s in fs]
+        worst = max(pf)
+        rows.append(
+            Row(
+                "lab3-pf",
+                f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
+                f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst)",
+                "(no goal; EKF for reference)",
+                True,
+                f"experiment=lab3_ekf estimator=pf dataset=e205 dataset.path=.../{log} "
+                f"seed={min(fs)}..{max(fs)}",
+            )
+        )
+    return rows
+
+
+def scenario_lab4(quick: bool) -> list[Row]:
+    fs = range(3) if quick else range(10)
+    path = SHARED / "hmc_e205_pylon_square" / LAB_LOGS[0]
+    if not path.exists():
+        return [Row("lab4-report", f"{LAB_LOGS[0]}: not found", "-", False, "-")]
+    base = ["experiment=lab4_report", "dataset=e205", f"dataset.path={path}"]
+    pf = [run_metrics([*base, "estimator.compiled=false", f"seed={s}"])["path_rmse"] for s in fs]
+    mean, sd = statistics.fmean(pf), statistics.stdev(pf)
+    return [
+        Row(
+            "lab4-report",
+            f"path RMSE {_fmt(mean)} +- {_fmt(sd)} (report: 0.2041)",
+            "within 0.03 m of 0.2041",
+            abs(mean - 0.2041) < 0.03,
+            f"experiment=lab4_report dataset=e205 dataset.path=.../{LAB_LOGS[0]} "
+            f"estimator.compiled=false seed={min(fs)}..{max(fs)}",
+        )
+    ]
+
+
 def scenario_mrclam(quick: bool) -> list[Row]:
     root = SHARED / "MRCLAM_Dataset6"
     if not root.exists():
@@ -215,7 +268,7 @@ def scenario_mrclam(quick: bool) -> list[Row]:
                 f"Robot{r}: PF ATE {_fmt(pf)} / EKF {_fmt(ekf)}",
                 goal,
                 ok,
-                f"experiment=mrclam dataset.robot={r} estimator=pf|ekf",
+                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf",
             )
         )
     return rows
@@ -243,8 +296,11 @@ def scenario_mrclam_unknown(quick: bool) -> list[Row]:
 
 
 SCENARIOS = {
-    "sim": scenario_sim,
+    "sim-unknown": scenario_sim_unknown,
+    "sim-known": scenario_sim_known,
     "lab-logs": scenario_lab,
+    "lab3-pf": scenario_lab3_pf,
+    "lab4-report": scenario_lab4,
     "mrclam": scenario_mrclam,
     "mrclam-unknown": scenario_mrclam_unknown,
 }

@@ -17,3 +17,12 @@ measurement:
   sigma: 0.0075                 # m, the lidar's measured noise (Q = 0.0075^2 I)
 start:
   pose_std: [1.0, 1.0, 1.0]     # with the motion's extra_var 1: covariance identity
+# With `estimator=pf` on these models (a 7.5 mm likelihood, a 7-D state the lidar sees only
+# through the position), the PF resets part of its cloud from the lidar reading whenever the
+# cloud is inconsistent with it and roughens the cloud after each resampling
+# (docs/explanation/pf-robustness.md); the EKF ignores the block.
+pf:
+  regularisation:
+    enabled: true
+  resetting:
+    reset: true

@@ -15,3 +15,9 @@ dataset:
   root: ../shared/data/MRCLAM_Dataset6   # relative to where you run python -m eval
 particles: 1000
 resample_threshold: 0.5
+# From an unknown start the PF draws its particles from the first landmark rows (positions on
+# the landmark's circle for every heading; docs/explanation/pf-robustness.md). With a known
+# start this changes nothing.
+pf:
+  resetting:
+    init_fraction: 1.0
