@@ -14,6 +14,8 @@ of the part itself. Unknown keys, wrong types and bad values raise one-line
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -22,10 +24,16 @@ from typing import Any
 from datasets.types import Episode
 from estimators import extraction
 from estimators.base import Estimator, Prior
+from estimators.kld import KLDSampling
+from estimators.proposal import LinearisedProposal
 from estimators.recovery import Recovery
+from estimators.regularisation import Regularisation
+from estimators.resetting import Resetting
+from estimators.tempering import Tempering
 from eval import builtin, parts
 from eval.parts import ConfigError
 from models.base import MeasurementModel, MotionModel
+from models.errors import EstimationError
 from models.motion import seed_mean_speed
 
 #: Particle counts above this need more memory than a laptop has for the state arrays.
@@ -300,6 +308,7 @@ def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
         every = int((cfg.get("output") or {}).get("snapshot_every", 50))
         n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
         check_particle_memory(particles, motion.state_space.dim, n_snapshots)
+    techniques = build_pf_techniques(cfg.get("pf"), particles) if particles is not None else {}
     threshold = cfg.get("resample_threshold")
     context: dict[str, Callable[[], Any]] = {
         "motion": lambda: motion,
@@ -311,9 +320,91 @@ def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
         "recovery": lambda: build_recovery(cfg.get("recovery"), builtin.region_points(episode)),
         "episode": lambda: episode,
         "start": lambda: parts.label(cfg.get("start")) or "unknown",
+        # the ``pf`` block's enabled robustness techniques (None: off)
     }
+    for name in PF_TECHNIQUES:  # the ``pf`` block's enabled robustness techniques (None: off)
+        context[name] = functools.partial(techniques.get, name)
     estimator: Estimator = parts.build("estimator", cfg["estimator"], context)
     return estimator
+
+
+#: The ``pf`` block: the particle filter's robustness techniques (numpy path), each a
+#: sub-block whose ``enabled`` key (``resetting``: ``init_fraction > 0`` or ``reset``) turns it
+#: on; see docs/explanation/pf-robustness.md.
+PF_TECHNIQUES: dict[str, type] = {
+    "regularisation": Regularisation,
+    "tempering": Tempering,
+    "kld": KLDSampling,
+    "resetting": Resetting,
+    "proposal": LinearisedProposal,
+}
+
+
+def build_pf_techniques(params: dict[str, Any] | None, particles: int) -> dict[str, Any]:
+    """``{technique: object}`` of the enabled ``pf`` sub-blocks (keyword arguments of
+    :class:`~estimators.particle_filter.ParticleFilter`); ``None`` params: none."""
+    if params is None:
+        return {}
+    if not isinstance(params, dict):
+        raise ConfigError(f"pf: expected a block of techniques, got {params!r}")
+    unknown = sorted(set(params) - set(PF_TECHNIQUES))
+    if unknown:
+        raise ConfigError(f"pf: unknown key(s) {unknown}; valid: {sorted(PF_TECHNIQUES)}")
+    out: dict[str, Any] = {}
+    for name, cls in PF_TECHNIQUES.items():
+        block = params.get(name)
+        if block is None:
+            continue
+        if not isinstance(block, dict):
+            raise ConfigError(f"pf.{name}: expected a block of options, got {block!r}")
+        p = dict(block)
+        if name != "resetting":
+            enabled = p.pop("enabled", False)
+            if not isinstance(enabled, bool):
+                raise ConfigError(f"pf.{name}.enabled must be true or false, got {enabled!r}")
+            if not enabled:  # an unused technique: only its key names are checked
+                fields = {f.name for f in dataclasses.fields(cls) if f.init}
+                unknown_keys = sorted(set(p) - fields)
+                if unknown_keys:
+                    raise ConfigError(
+                        f"pf.{name}: unknown key(s) {unknown_keys}; valid: {sorted(fields)}"
+                    )
+                continue
+        if name == "kld":
+            if p.get("max_particles") is None:
+                p["max_particles"] = particles
+            if "bin_size" in p:
+                p["bin_size"] = number_list(p["bin_size"], 3, "pf.kld.bin_size", "[m, m, rad]")
+        if name == "regularisation" and p.get("dims") is not None:
+            dims = p["dims"]
+            if not isinstance(dims, list | tuple) or not all(
+                isinstance(i, int) and not isinstance(i, bool) for i in dims
+            ):
+                raise ConfigError(f"pf.regularisation.dims must be a list of indices, got {dims!r}")
+            p["dims"] = tuple(dims)
+        obj = construct(cls, p, f"pf.{name}")
+        if name == "resetting":
+            if obj.active:
+                out[name] = obj
+        elif enabled:
+            out[name] = obj
+    return out
+
+
+def construct(cls: type, params: dict[str, Any], section: str, **derived: Any) -> Any:
+    """``cls(**params, **derived)`` with a clear error for unknown keys and bad values."""
+    fields = {f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
+    unknown = sorted(set(params) - fields)
+    if unknown:
+        raise ConfigError(
+            f"{section}: unknown key(s) {unknown}; valid: {sorted(fields - set(derived))}"
+        )
+    try:
+        return cls(**{**params, **derived})
+    except EstimationError as exc:
+        raise ConfigError(f"{section}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{section}: {exc}") from None
 
 
 # -- validation before any work ---------------------------------------------------------------
@@ -349,6 +440,7 @@ SUPPLIED: dict[str, set[str]] = {
         "recovery",
         "episode",
         "start",
+        *PF_TECHNIQUES,
     },
 }
 
@@ -381,7 +473,9 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     if not isinstance(every, int) or isinstance(every, bool) or every < 0:
         raise ConfigError(f"output.snapshot_every must be an integer >= 0, got {every!r}")
     if uses_particles(cfg["estimator"]):
-        check_particle_memory(_check_particles(cfg.get("particles")), 3)  # the smallest state
+        particles = _check_particles(cfg.get("particles"))
+        build_pf_techniques(cfg.get("pf"), particles)
+        check_particle_memory(particles, 3)  # the smallest state
 
 
 def _check_particles(particles: Any) -> int:
