@@ -82,6 +82,7 @@ nav:
       - Where the report's equations are wrong: explanation/report-errata.md
       - Filter consistency (NEES, NIS): explanation/consistency.md
       - Robustness: explanation/robustness.md
+      - Particle filter robustness techniques: explanation/pf-robustness.md
       - A particle filter that does not lose the robot: explanation/pf-robustness.md
       - Why the compiled path is fast: explanation/compiled.md
       - The grader's threat model: explanation/grader-threat-model.md
