@@ -8,8 +8,8 @@ The grader imports this file and calls ``make_estimator(context)`` once per test
 returned must have ``reset(prior, rng)`` and ``step(dt, control, measurement)`` returning a
 ``StepOutput`` (see ``estimators/base.py`` and the README's "Grading" section). ``context``
 (``eval/grading/context.py``) gives the particle budget, the map (``landmarks``,
-``expected_path``, ``start_pose``), ``dt``, ``n_steps``, ``mean_speed`` (eq. 2) and the start
-kind. It never contains ground truth.
+``expected_path``), ``dt``, ``n_steps``, ``mean_speed`` (eq. 2), the start kind and, for a
+known start only, ``start_pose``. It never contains ground truth.
 
 Ideas: a better state extractor than the single heaviest particle, a resampler with less
 variance, resampling only when the effective sample size drops, a measurement noise that

@@ -10,6 +10,11 @@ description: >
   noisier sensors, an unknown start on noisy data, and a small particle budget.
 visibility: visible
 import_time_limit: 60
+# Gradescope's leaderboard (results.json) and the class report's leaderboard table.
+leaderboard:
+  - {name: Score, value: score}
+  - {name: "New run ATE (m)", test: 4}
+  - {name: "100 particles ATE (m)", test: 7}
 defaults:
   particles: 500
   start: known

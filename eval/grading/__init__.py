@@ -12,6 +12,12 @@ section). Student code never runs in the grading process: :mod:`eval.grading.san
 child process per test (:mod:`eval.grading.child`) with wall-clock, CPU-time and memory limits,
 feeds it one time step at a time over a pipe (:mod:`eval.grading.protocol`) and scores the
 estimates it sends back against ground truth that only the parent holds.
+
+Around it, the instructor's workflow (``docs/how-to/grading.md``): :mod:`eval.grading.intake`
+(what a class folder holds: files, folders, notebooks via :mod:`eval.grading.notebook`, files
+that are not submissions), :mod:`eval.grading.regrade` (skip students nothing changed for),
+:mod:`eval.grading.bundle` (the Gradescope autograder zip, run by
+:mod:`eval.grading.autograder`) and :mod:`eval.grading.release` (the student kit).
 """
 
 from models.errors import EstimationError

@@ -325,7 +325,10 @@ def report_markdown(
             "",
             f"Ranked by {how}; `n/a`: the test did not run. Also in `{LEADERBOARD_FILE}`.",
             "",
-            _md_table(board.fillna({c: "n/a" for c in board.columns if c != "rank"}), ".4f"),
+            _md_table(
+                board.astype({c: object for c in board.columns if c != "rank"}).fillna("n/a"),
+                ".4f",
+            ),
             "",
         ]
     return "\n".join(parts)
