@@ -55,8 +55,7 @@ def run_one(
         if status.skip:
             print(f"skipped: {out_dir} already holds a finished run of this config")
             return status.path_rmse
-        if status.note:
-            print(status.note, file=sys.stderr)
+        # (a finished run of another config there: the sweeper printed the note)
     if output.get("progress", "auto") == "auto":
         output["progress"] = False  # one sweep-level bar (eval.sweep) instead of one per run
     clear_failure(out_dir)
@@ -119,9 +118,12 @@ def write_batches(
 def _hydra_files(out_dir: Path, cfg: dict[str, Any], overrides: list[str]) -> None:
     import yaml
 
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's, where installed
     hydra_dir = out_dir / ".hydra"
-    atomic_write_text(hydra_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
-    atomic_write_text(hydra_dir / "overrides.yaml", yaml.safe_dump(overrides))
+    text = yaml.dump(cfg, Dumper=dumper, sort_keys=False)
+    atomic_write_text(hydra_dir / "config.yaml", text, fsync=False)
+    text = yaml.dump(overrides, Dumper=dumper)
+    atomic_write_text(hydra_dir / "overrides.yaml", text, fsync=False)
 
 
 def run_batch(spec_path: str | Path) -> int:
