@@ -6,7 +6,8 @@ submissions: null    # a folder with one .py file or one subfolder per student
 rubric: default      # a rubric name in configs/grading/ or a path to a rubric YAML
 visible_only: null   # run only the rubric's visible tests; null: yes for submission=, no for submissions=
 out: null            # output folder; null: outputs/grading/<time> (set by the command)
-child_user: null     # run submissions as this user (e.g. nobody; the grader must be root)
+child_user: null     # sandbox=process only: run submissions as this user (the grader must be root)
+sandbox: auto        # bwrap (bubblewrap namespaces) | process (plain child) | auto: bwrap where it runs
 student_index: null  # internal: which student a job of the class sweep grades
 
 hydra:

@@ -38,6 +38,7 @@ OUR_KEYS = (
     "out",
     "student_index",
     "child_user",
+    "sandbox",
 )
 
 
@@ -80,6 +81,7 @@ def grade_job(cfg: DictConfig) -> float:
     rubric = load_rubric(str(plain["rubric"]))
     out = Path(str(plain["out"]))
     user = plain.get("child_user") or None
+    sandbox = str(plain.get("sandbox") or "auto")
     index = plain.get("student_index")
     if index is None:
         visible = _truthy(plain.get("visible_only"))
@@ -94,6 +96,7 @@ def grade_job(cfg: DictConfig) -> float:
             student=entry.stem if entry.is_file() else entry.name,
             problem=problem,
             child_user=user,
+            sandbox=sandbox,
         )
         from eval.grading.gradescope import summary_text
 
@@ -108,7 +111,7 @@ def grade_job(cfg: DictConfig) -> float:
     target = out / "students" / sid
     try:
         result = grade_submission(
-            sub, rubric, target, student=sid, problem=problem, child_user=user
+            sub, rubric, target, student=sid, problem=problem, child_user=user, sandbox=sandbox
         )
     except Exception as exc:  # a harness bug must not cost the other students their grades
         result = grade_submission(
@@ -117,14 +120,27 @@ def grade_job(cfg: DictConfig) -> float:
             target,
             student=sid,
             problem=f"internal grading error ({type(exc).__name__}: {exc}); tell the instructor",
+            sandbox=sandbox,
         )
     print(f"{sid}: {result.score:g} / {result.max_score:g}")
     return result.score
 
 
+def _calibrate(rubric: Any, sandbox: str) -> None:
+    """Measure the reference's CPU time for the tests with a ``cpu_budget`` now (once per
+    machine: cached), before any student runs, so parallel jobs all find it cached."""
+    from eval.grading.budget import calibrate, is_calibrated
+
+    if any(t.cpu_budget is not None for t in rubric.tests):
+        if not is_calibrated(rubric, sandbox):
+            print("calibrating CPU budgets with the reference solution ...", file=sys.stderr)
+        calibrate(rubric, sandbox)
+
+
 def main(argv: list[str] | None = None) -> int:
     from eval.grading import GradingError
     from eval.grading.grader import check_child_user, check_rubric, find_submissions
+    from eval.grading.isolation import resolve_sandbox
     from eval.grading.rubric import load_rubric
 
     args = list(sys.argv[1:] if argv is None else argv)
@@ -154,15 +170,24 @@ def main(argv: list[str] | None = None) -> int:
         elif visible:
             rubric = rubric.visible_only()
         check_rubric(rubric)
-        check_child_user(opts.get("child_user") or None)
+        user = opts.get("child_user") or None
+        check_child_user(user)
+        sandbox = opts.get("sandbox") or "auto"
+        if user and sandbox == "auto":
+            sandbox = "process"
+        sandbox = resolve_sandbox(sandbox)
+        if user and sandbox == "bwrap":
+            raise GradingError("child_user works with sandbox=process only")
         out = Path(opts.get("out") or f"outputs/grading/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
         out = out.resolve()
-        extra = [a for a in args if not a.lstrip("+").startswith("out=")]
+        extra = [a for a in args if not a.lstrip("+").startswith(("out=", "sandbox="))]
+        extra.append(f"sandbox={sandbox}")
+        students = [] if "submission" in opts else find_submissions(Path(opts["submissions"]))
+        _calibrate(rubric, sandbox)
         if "submission" in opts:
             sys.argv = [sys.argv[0], *extra, f"out={out}"]
             grade_job()
             return 0
-        students = find_submissions(Path(opts["submissions"]))
         sys.argv = [
             sys.argv[0],
             "-m",

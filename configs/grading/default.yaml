@@ -16,6 +16,7 @@ defaults:
   seed: 0
   time_limit: 120      # wall-clock s for make_estimator + reset + every step
   memory_mb: 2048
+  cpu_budget: 3        # CPU s after the import: 3 x the reference solution's on this machine
   visibility: visible
 tests:
   - name: "public: default dataset, known start (ATE)"

@@ -1,10 +1,13 @@
 """Harness overhead benchmark: ``python -m eval.grading.bench [--repeats 5]``.
 
 Runs the reference solution (``templates/reference.py``) on the first test of the default
-rubric twice per repeat: in this process with :func:`estimators.run.run_filter`, and through
-the grading child (:func:`eval.grading.sandbox.run_in_child`), checks that both give the same
-estimates, and prints the medians, the per-step overhead of the pipe protocol and the ratio.
-Timings on a shared machine are noisy: compare figures from the same run only.
+rubric three times per repeat: in this process with :func:`estimators.run.run_filter`, and
+through the grading child (:func:`eval.grading.sandbox.run_in_child`) once as a plain process
+(``sandbox=process``) and once inside bubblewrap (``sandbox=bwrap``, skipped where it cannot
+run), interleaved. It checks that all three give the same estimates and prints the medians:
+the per-step overhead of the pipe protocol and, per test, the start-up cost (spawn, Python,
+imports, until the submission is imported) of each sandbox and bubblewrap's extra cost over
+the plain child. Timings on a shared machine are noisy: compare figures from the same run only.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from estimators.run import run_filter
 from eval.grading.grader import episode_for, make_context, make_prior
+from eval.grading.isolation import bwrap_problem
 from eval.grading.rubric import load_rubric
 from eval.grading.sandbox import REPO_ROOT, Limits, run_in_child
 
@@ -33,7 +37,10 @@ def main(argv: list[str] | None = None) -> None:
     test = load_rubric("default").tests[0]
     episode = episode_for(test)
     ctx, prior = make_context(test, episode), make_prior(test, episode)
-    inproc, child, start = [], [], []
+    kinds = ["process"] if bwrap_problem() else ["process", "bwrap"]
+    inproc: list[float] = []
+    child: dict[str, list[float]] = {k: [] for k in kinds}
+    start: dict[str, list[float]] = {k: [] for k in kinds}
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         fr = run_filter(
@@ -47,22 +54,49 @@ def main(argv: list[str] | None = None) -> None:
             snapshot_every=0,
         )
         inproc.append(time.perf_counter() - t0)
-        run = run_in_child(
-            Path(REPO_ROOT / "templates" / "reference.py"), episode, ctx, prior, test.seed, Limits()
-        )
-        if not run.ok or not np.array_equal(run.poses, fr.means[:, :3]):
-            raise SystemExit(f"the child run differs from the in-process run: {run.reason}")
-        imp = float(run.details["import_s"])
-        child.append(run.wall_s - imp)
-        start.append(imp)
-    a, b, s = statistics.median(inproc), statistics.median(child), statistics.median(start)
+        for kind in kinds:
+            run = run_in_child(
+                Path(REPO_ROOT / "templates" / "reference.py"),
+                episode,
+                ctx,
+                prior,
+                test.seed,
+                Limits(sandbox=kind),
+            )
+            if not run.ok or not np.array_equal(run.poses, fr.means[:, :3]):
+                raise SystemExit(
+                    f"the {kind} child run differs from the in-process run: {run.reason}"
+                )
+            imp = float(run.details["import_s"])
+            child[kind].append(run.wall_s - imp)
+            start[kind].append(imp)
+    a = statistics.median(inproc)
     n = episode.n_steps
-    print(
-        f"{test.name}: {n} steps, {test.particles} particles, median of {args.repeats}\n"
-        f"  in-process run_filter  {a:.3f} s\n"
-        f"  through the child      {b:.3f} s (plus {s:.3f} s to start Python and import)\n"
-        f"  protocol overhead      {(b - a) / n * 1e6:.0f} us per step; ratio {b / a:.2f}"
-    )
+    lines = [
+        f"{test.name}: {n} steps, {test.particles} particles, median of {args.repeats}",
+        f"  in-process run_filter  {a:.3f} s",
+    ]
+    for kind in kinds:
+        b, s = statistics.median(child[kind]), statistics.median(start[kind])
+        lines.append(
+            f"  child, sandbox={kind:<8} {b:.3f} s (plus {s:.3f} s to start and import); "
+            f"protocol overhead {(b - a) / n * 1e6:.0f} us per step, ratio {b / a:.2f}"
+        )
+    if "bwrap" in kinds:
+        extra = [x - y for x, y in zip(start["bwrap"], start["process"], strict=True)]
+        whole = [
+            (bs + bc) - (ps + pc)
+            for bs, bc, ps, pc in zip(
+                start["bwrap"], child["bwrap"], start["process"], child["process"], strict=True
+            )
+        ]
+        lines.append(
+            f"  bubblewrap start-up over the plain child: {statistics.median(extra):+.3f} s per "
+            f"test (median of paired differences); whole test {statistics.median(whole):+.3f} s"
+        )
+    else:
+        lines.append(f"  sandbox=bwrap not measured: {bwrap_problem()}")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

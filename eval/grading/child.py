@@ -140,6 +140,19 @@ def _step_reply(k: int, out: Any) -> dict[str, Any]:
     return {"type": "step", "k": k, "mean": mean.tolist(), "cov": cov_list}
 
 
+def seed_global_rngs(seed: int) -> None:
+    """Seed the global generators a submission might use instead of the ``rng`` it is given
+    (``random``, numpy's legacy ``np.random.*``) from the test's seed, before its import: the
+    same test then gives the same numbers on every grading."""
+    import random
+
+    import numpy as np
+
+    state = np.random.SeedSequence([int(seed), 0x5EED]).generate_state(2)
+    random.seed(int(state[0]))
+    np.random.seed(int(state[1]))  # noqa: NPY002 - seeding the legacy state is the point
+
+
 def serve(in_fd: int, out_fd: int) -> int:
     """Run the protocol; returns the exit code."""
     import numpy as np
@@ -149,6 +162,7 @@ def serve(in_fd: int, out_fd: int) -> int:
     from eval.grading.context import SubmissionContext
 
     init = protocol.recv(in_fd)
+    seed_global_rngs(int(init["seed"]))
     stage = "import"
     try:
         module = load_submission(Path(init["submission"]))

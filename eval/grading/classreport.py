@@ -46,6 +46,8 @@ GRADE_COLUMNS = [
     "steps_done",
     "n_steps",
     "wall_s",
+    "sandbox",
+    "nondeterministic",
 ]
 
 
@@ -58,8 +60,9 @@ def grades_frame(out: Path, rubric: Rubric, students: list[str]) -> pd.DataFrame
         try:
             doc = json.loads(path.read_text())
             tests = {t["name"]: t for t in doc["tests"]}
-        except (OSError, ValueError, KeyError, TypeError):
-            tests = {}
+            sandbox = str(doc.get("extra_data", {}).get("sandbox", ""))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            tests, sandbox = {}, ""
         for spec in rubric.tests:
             t = tests.get(spec.name)
             if t is None:
@@ -79,6 +82,8 @@ def grades_frame(out: Path, rubric: Rubric, students: list[str]) -> pd.DataFrame
                         "steps_done": 0,
                         "n_steps": 0,
                         "wall_s": np.nan,
+                        "sandbox": sandbox,
+                        "nondeterministic": False,
                     }
                 )
                 continue
@@ -99,6 +104,8 @@ def grades_frame(out: Path, rubric: Rubric, students: list[str]) -> pd.DataFrame
                     "steps_done": int(x.get("steps_done", 0)),
                     "n_steps": int(x.get("n_steps", 0)),
                     "wall_s": float(x.get("wall_s", np.nan)),
+                    "sandbox": sandbox,
+                    "nondeterministic": bool(x.get("nondeterministic", False)),
                 }
             )
     return pd.DataFrame(rows, columns=GRADE_COLUMNS)
@@ -248,6 +255,9 @@ def report_markdown(
         .reset_index()
         .sort_values("tests", ascending=False)
     )
+    kinds = grades.groupby("sandbox")["student"].nunique() if len(grades) else pd.Series()
+    sandboxes = ", ".join(f"{k or 'unknown'} ({n} students)" for k, n in kinds.items())
+    flagged = sorted(set(grades[grades["nondeterministic"].astype(bool)]["student"]))
     parts = [
         f"# Grading report: rubric {rubric.name}",
         "",
@@ -255,6 +265,9 @@ def report_markdown(
         "",
         f"{len(s)} students, {len(rubric.tests)} tests, {rubric.max_score:g} points. "
         f"Per-student and per-test rows: `{GRADES_FILE}`; totals: `{STUDENTS_FILE}`.",
+        "",
+        f"Sandbox that graded: {sandboxes or 'none'}. Nondeterministic submissions (a second "
+        f"run of a test gave other estimates): {', '.join(flagged) if flagged else 'none'}.",
         "",
         "## Score distribution (points)",
         "",

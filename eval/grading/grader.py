@@ -101,6 +101,9 @@ class TestOutcome:
     score: float
     run: ChildRun
     dataset: str
+    #: a second run of the test gave different estimates (global RNG, time, threads...)
+    nondeterministic: bool = False
+    cpu_budget_s: float | None = None
 
     @property
     def passed(self) -> bool:
@@ -115,6 +118,7 @@ class StudentResult:
     outcomes: tuple[TestOutcome, ...]
     wall_s: float
     problem: str = ""  #: a reason no test could run (no submission file found)
+    sandbox: str = "process"  #: what ran the children: "bwrap" or "process"
 
     @property
     def score(self) -> float:
@@ -167,29 +171,67 @@ def check_child_user(user: str | None) -> None:
         raise GradingError(f"child_user={user}: no such user on this machine") from None
 
 
-def grade_test(
-    submission: Path, test: TestSpec, rubric: Rubric, child_user: str | None = None
-) -> TestOutcome:
-    episode = episode_for(test)
-    limits = Limits(
+def limits_for(
+    test: TestSpec, rubric: Rubric, *, sandbox: str = "process", child_user: str | None = None
+) -> Limits:
+    return Limits(
         time_limit=test.time_limit,
         cpu_limit=test.cpu_limit,
         import_time_limit=rubric.import_time_limit,
         memory_mb=test.memory_mb,
         user=child_user,
+        sandbox=sandbox,
     )
-    run = run_in_child(
+
+
+def run_test(
+    submission: Path, test: TestSpec, limits: Limits, *, max_steps: int | None = None
+) -> ChildRun:
+    """One run of ``submission`` on ``test`` in a child (see :func:`run_in_child`)."""
+    episode = episode_for(test)
+    return run_in_child(
         submission,
         episode,
         make_context(test, episode),
         make_prior(test, episode),
         test.seed,
         limits,
+        max_steps=max_steps,
     )
+
+
+def grade_test(
+    submission: Path,
+    test: TestSpec,
+    rubric: Rubric,
+    child_user: str | None = None,
+    *,
+    sandbox: str = "process",
+    cpu_budget_s: float | None = None,
+) -> TestOutcome:
+    """Run and score one test. ``cpu_budget_s``: CPU seconds allowed (over: ``over_budget``).
+    A second, ``test.repeat_steps``-step run must reproduce the first run's estimates bit for
+    bit, else the outcome is flagged ``nondeterministic`` (the score is kept)."""
+    episode = episode_for(test)
+    limits = limits_for(test, rubric, sandbox=sandbox, child_user=child_user)
+    run = run_test(submission, test, limits)
+    status, reason = run.status, run.reason
+    if run.ok and cpu_budget_s is not None and run.cpu_s is not None and run.cpu_s > cpu_budget_s:
+        status = "over_budget"
+        reason = (
+            f"used {run.cpu_s:.2f} s of CPU time; the budget of this test is "
+            f"{cpu_budget_s:.2f} s ({test.cpu_budget:g} x the reference solution's CPU time "
+            f"at {test.particles} particles on this machine)"
+        )
+    nondeterministic = False
+    if run.ok and test.repeat_steps > 0:
+        m = min(test.repeat_steps, episode.n_steps)
+        again = run_test(submission, test, limits, max_steps=m)
+        same = again.ok and np.array_equal(again.poses[:m], run.poses[:m], equal_nan=True)
+        nondeterministic = not same
     value: float | None = None
     credit = 0.0
-    reason = run.reason
-    if run.ok:
+    if status == "ok":
         v = metric_value(test.metric, run.poses, episode)
         value = v if math.isfinite(v) else None
         credit = test.credit(value)
@@ -197,13 +239,15 @@ def grade_test(
     score = round(test.points * credit, 4)
     return TestOutcome(
         test=test,
-        status=run.status,
+        status=status,
         reason=reason,
         value=value,
         credit=credit,
         score=score,
         run=run,
         dataset=episode.name,
+        nondeterministic=nondeterministic,
+        cpu_budget_s=cpu_budget_s,
     )
 
 
@@ -215,22 +259,54 @@ def grade_submission(
     student: str | None = None,
     problem: str = "",
     child_user: str | None = None,
+    sandbox: str | None = None,
+    budgets: dict[int, float] | None = None,
 ) -> StudentResult:
     """Grade ``submission`` on every test of ``rubric``; write results into ``out_dir``.
 
     ``submission=None`` (with ``problem`` saying why) grades nothing and gives every test
     zero points with that reason, so a student with a broken upload still gets a results file.
-    ``child_user``: run the submission as this user (see :class:`~eval.grading.sandbox.Limits`).
+    ``child_user``: run the submission as this user (``sandbox="process"`` only).
+    ``sandbox``: ``"bwrap"``, ``"process"`` or None/``"auto"`` (bwrap where it runs; see
+    :mod:`eval.grading.isolation`). ``budgets``: CPU-second budgets by test number (None:
+    calibrated now for the tests that have a ``cpu_budget``; :mod:`eval.grading.budget`).
+    The results files are written, atomically, after every process of every test has ended.
     """
     from eval.grading.gradescope import results_json, summary_text
+    from eval.grading.isolation import resolve_sandbox
 
+    if child_user and (sandbox or "auto") == "auto":
+        sandbox = "process"
+    kind = resolve_sandbox(sandbox)
+    if child_user and kind == "bwrap":
+        raise GradingError(
+            "child_user works with sandbox=process only (bubblewrap already keeps the "
+            "grader's files and processes out of the submission's reach)"
+        )
+    if (
+        submission is not None
+        and budgets is None
+        and any(t.cpu_budget is not None for t in rubric.tests)
+    ):
+        from eval.grading.budget import calibrate
+
+        budgets = calibrate(rubric, kind)
     t0 = time.monotonic()
     outcomes: list[TestOutcome] = []
     for test in rubric.tests:
         if submission is None:
             outcomes.append(_missing(test, problem or "no submission"))
         else:
-            outcomes.append(grade_test(submission, test, rubric, child_user))
+            outcomes.append(
+                grade_test(
+                    submission,
+                    test,
+                    rubric,
+                    child_user,
+                    sandbox=kind,
+                    cpu_budget_s=(budgets or {}).get(test.number),
+                )
+            )
     result = StudentResult(
         student=student or (submission.stem if submission else "unknown"),
         submission=submission or Path(),
@@ -238,6 +314,7 @@ def grade_submission(
         outcomes=tuple(outcomes),
         wall_s=time.monotonic() - t0,
         problem=problem,
+        sandbox=kind,
     )
     if out_dir is not None:
         out = Path(out_dir)

@@ -120,6 +120,14 @@ def test_output(o: TestOutcome) -> str:
         f"Ran {run.steps_done} of {len(run.poses)} steps in {run.wall_s:.1f} s "
         f"(dataset {o.dataset}, {t.particles} particles, {t.start} start, seed {t.seed})"
     )
+    if run.cpu_s is not None:
+        budget = "" if o.cpu_budget_s is None else f" of a {o.cpu_budget_s:.2f} s budget"
+        lines.append(f"CPU time {run.cpu_s:.2f} s{budget}")
+    if o.nondeterministic:
+        lines.append(
+            "NONDETERMINISTIC: a second run of this test gave different estimates (use the "
+            "rng passed to reset, not time, threads or an unseeded generator)"
+        )
     if run.traceback:
         lines += ["", "Traceback (last lines):", run.traceback]
     if run.output.strip():
@@ -164,10 +172,14 @@ def results_json(result: StudentResult) -> dict[str, Any]:
                     "dataset": o.dataset,
                     "particles": t.particles,
                     "output_bytes": o.run.output_total_bytes,
+                    "cpu_s": None if o.run.cpu_s is None else round(o.run.cpu_s, 3),
+                    "cpu_budget_s": None if o.cpu_budget_s is None else round(o.cpu_budget_s, 3),
+                    "nondeterministic": o.nondeterministic,
                 },
             }
         )
-    faults = [o for o in result.outcomes if o.status != "ok"]
+    outs = result.outcomes
+    faults = [o for o in outs if o.status != "ok"]
     head = f"{_fmt(result.score)} / {_fmt(result.max_score)} points on rubric {result.rubric.name}."
     if result.problem:
         head += f" {result.problem}."
@@ -186,6 +198,14 @@ def results_json(result: StudentResult) -> dict[str, Any]:
             "rubric": result.rubric.name,
             "rubric_path": str(result.rubric.path) if result.rubric.path else None,
             "max_score": result.max_score,
+            "sandbox": result.sandbox,
+            "limits": next(
+                (str(o.run.details["limits"]) for o in outs if "limits" in o.run.details),
+                None,
+            ),
+            "nondeterministic_tests": [
+                o.test.number for o in result.outcomes if o.nondeterministic
+            ],
         },
         "tests": tests,
     }
@@ -195,7 +215,8 @@ def summary_text(result: StudentResult) -> str:
     """A short human-readable summary (what ``python -m eval.grade`` prints)."""
     lines = [
         f"{result.student}: {_fmt(result.score)} / {_fmt(result.max_score)} points "
-        f"(rubric {result.rubric.name}, {len(result.outcomes)} tests, {result.wall_s:.1f} s)"
+        f"(rubric {result.rubric.name}, {len(result.outcomes)} tests, {result.wall_s:.1f} s, "
+        f"sandbox {result.sandbox})"
     ]
     if result.problem:
         lines.append(f"  {result.problem}")
@@ -207,6 +228,8 @@ def summary_text(result: StudentResult) -> str:
             unit = UNITS.get(t.metric, "")
             val = "n/a" if o.value is None else f"{o.value:.4f} {unit}"
             what = f"{t.metric} {val}"
+            if o.nondeterministic:
+                what += " NONDETERMINISTIC"
         else:
             what = f"{o.status}: {o.reason}"
         lines.append(f"  {t.number:>2}. {t.name:<{width}}  {pts} {what}  [{t.visibility}]")

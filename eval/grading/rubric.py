@@ -21,7 +21,10 @@ Format (every key of a test may also be set once under ``defaults``)::
         points: 10
         time_limit: 30                         # wall s for make_estimator + reset + steps
         cpu_limit: 30                          # CPU s for the same (default: time_limit)
-        memory_mb: 2048                        # address-space limit of the child
+        memory_mb: 2048                        # memory of the child (all its processes)
+        cpu_budget: 3                          # CPU s allowed: 3 x the reference's at the
+                                               # same particles (null: no compute budget)
+        repeat_steps: 30                       # steps of a second run checking determinism
         visibility: visible                    # visible | hidden | after_due_date | after_published
         options: {}                            # passed to the submission as context.options
         tags: [public]
@@ -74,6 +77,8 @@ TEST_KEYS = {
     "options",
     "tags",
     "start_margin",
+    "cpu_budget",
+    "repeat_steps",
 }
 TOP_KEYS = {"name", "description", "visibility", "import_time_limit", "defaults", "tests"}
 REQUIRED = ("name", "dataset", "metric", "full_credit", "zero_credit", "points")
@@ -102,6 +107,12 @@ class TestSpec:
     options: dict[str, Any] = field(default_factory=dict)
     tags: tuple[str, ...] = ()
     start_margin: float = 1.0
+    #: CPU-time budget as a multiple of the reference solution's CPU time on this test
+    #: (calibrated on the grading machine; :mod:`eval.grading.budget`); None: no budget.
+    cpu_budget: float | None = None
+    #: Steps of a second run of the same test whose estimates must equal the first run's
+    #: bit for bit (else the test is flagged ``nondeterministic``); 0: no second run.
+    repeat_steps: int = 30
 
     def credit(self, value: float | None) -> float:
         """Fraction of the points for a metric value: 1 at or below ``full_credit``, 0 at or
@@ -217,6 +228,9 @@ def _test(raw: Any, defaults: dict[str, Any], number: int, base: Path) -> TestSp
     if not isinstance(tags, list) or not all(isinstance(t, str) for t in tags):
         raise GradingError(f"{where}: 'tags' must be a list of strings")
     cpu = merged.get("cpu_limit")
+    budget = merged.get("cpu_budget")
+    if budget is not None:
+        budget = _num(where, "cpu_budget", budget, positive=True, allow_zero=False)
     name = merged["name"]
     if not isinstance(name, str) or not name.strip():
         raise GradingError(f"{where}: 'name' must be a non-empty string")
@@ -242,6 +256,8 @@ def _test(raw: Any, defaults: dict[str, Any], number: int, base: Path) -> TestSp
         options=dict(options),
         tags=tuple(tags),
         start_margin=_num(where, "start_margin", merged.get("start_margin", 1.0), positive=True),
+        cpu_budget=budget,
+        repeat_steps=_int(where, "repeat_steps", merged.get("repeat_steps", 30), 0),
     )
 
 

@@ -2,15 +2,22 @@
 
 Recommended import: ``from eval.grading.sandbox import Limits, run_in_child``.
 
-:func:`run_in_child` starts ``python -m eval.grading.child`` in a fresh session (its own process
-group), in an empty temporary working directory, with a minimal environment (no variable of the
-grading process leaks, single-threaded BLAS, ``PYTHONHASHSEED=0``). The child sets its own
+:func:`run_in_child` copies the submission (a file, or a package folder) into a fresh temporary
+folder and starts ``python -m eval.grading.child`` on that copy, either inside bubblewrap
+(``Limits.sandbox == "bwrap"``: namespaces, a file system that holds only the interpreter, the
+project's code and the copy; see :mod:`eval.grading.isolation`) or as a plain subprocess
+(``"process"``), in a fresh session, with a minimal environment (no variable of the grading
+process leaks, single-threaded BLAS, ``PYTHONHASHSEED=0``). Where the grader may create cgroups,
+the child and everything it starts share one cgroup that caps their memory and task count
+together and lets the parent kill all of them. The child sets its own
 ``RLIMIT_AS`` (memory), ``RLIMIT_CPU`` (CPU time), ``RLIMIT_FSIZE`` (file size) and
 ``RLIMIT_CORE`` before it imports the submission. The parent sends the episode one step at a
-time and enforces the wall-clock limit while it waits for each reply; the submission's stdout
+time and enforces the wall-clock limit both while it writes (non-blocking, so a child that
+never reads cannot stall it) and while it waits for each reply; the submission's stdout
 and stderr are drained by a thread into a bounded buffer (the first ``output_bytes`` are kept,
 the rest counted and dropped), so printing megabytes can neither block the child nor fill the
-parent's memory. Whatever happens, the child's whole process group is killed before returning.
+parent's memory. Whatever happens, every process of the test (with bubblewrap: the whole PID
+namespace; with a cgroup: every member) has ended before :func:`run_in_child` returns.
 
 The result is a :class:`ChildRun`: the ``(T, 3)`` poses the submission reported (NaN after a
 failure), its covariances, a ``status`` code and a one-line ``reason``.
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -35,7 +43,7 @@ import numpy as np
 from datasets.types import Episode
 from estimators.base import FloatArray, Prior
 from estimators.run import clean_rows
-from eval.grading import protocol
+from eval.grading import isolation, protocol
 from eval.grading.context import SubmissionContext
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -53,7 +61,10 @@ STATUSES = (
     "exit",
     "crash",
     "protocol_error",
+    "over_budget",
 )
+#: Largest submission (a file or a package folder) the grader copies into a test's sandbox.
+MAX_SUBMISSION_BYTES = 50 * 1024 * 1024
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,9 +84,15 @@ class Limits:
     memory_mb: int = 2048
     output_bytes: int = 16_384
     fsize_mb: int = 64
-    #: Run the child as this user (the grader must be root): it can then neither signal nor
-    #: read the grading processes, nor read files that user cannot read. None: the grader's.
+    #: Run the child as this user (the grader must be root; ``sandbox="process"`` only):
+    #: it can then neither signal nor read the grading processes. None: the grader's.
     user: str | None = None
+    #: ``"bwrap"`` (bubblewrap namespaces) or ``"process"`` (a plain subprocess).
+    sandbox: str = "process"
+    #: Size of the private tmpfs (``/tmp``, the child's home) inside bubblewrap, MB.
+    tmp_mb: int = 256
+    #: Most tasks (processes and threads) of the test together (needs a cgroup).
+    max_tasks: int = 128
 
     @property
     def cpu(self) -> float:
@@ -96,6 +113,10 @@ class ChildRun:
     output_total_bytes: int = 0
     traceback: str = ""
     details: dict[str, Any] = field(default_factory=dict)
+    #: CPU seconds of the test's processes after the import (``make_estimator``, ``reset``
+    #: and the steps) as the parent measured them (see :func:`_cpu_now`); None where it
+    #: could not
+    cpu_s: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -170,8 +191,6 @@ def prior_message(prior: Prior) -> dict[str, Any]:
 def _kill_group(proc: subprocess.Popen[bytes]) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, signal.SIGKILL)
-    with contextlib.suppress(subprocess.TimeoutExpired):
-        proc.wait(timeout=10)
 
 
 def _signal_name(code: int) -> str:
@@ -240,6 +259,29 @@ def _validate_step(
     return pose, cov, ""
 
 
+def copy_submission(submission: Path, dest: Path) -> Path:
+    """Copy a submission file (alone) or package folder into ``dest``; returns the copy's
+    path. Symbolic links are copied as links (inside bubblewrap their targets do not exist)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    if submission.is_dir():
+        total = sum(p.stat().st_size for p in submission.rglob("*") if p.is_file())
+        if total > MAX_SUBMISSION_BYTES:
+            raise ValueError(f"the submission folder holds {total:,} bytes (more than 50 MB)")
+        target = dest / submission.name
+        shutil.copytree(
+            submission, target, symlinks=True, ignore=shutil.ignore_patterns("__pycache__")
+        )
+    else:
+        if submission.stat().st_size > MAX_SUBMISSION_BYTES:
+            raise ValueError("the submission file is larger than 50 MB")
+        target = dest / submission.name
+        shutil.copy2(submission, target)
+    for p in [dest, *dest.rglob("*")]:
+        if not p.is_symlink():
+            p.chmod(0o755 if p.is_dir() else 0o644)
+    return target
+
+
 def run_in_child(
     submission: Path,
     episode: Episode,
@@ -247,19 +289,43 @@ def run_in_child(
     prior: Prior,
     seed: int,
     limits: Limits,
+    *,
+    max_steps: int | None = None,
 ) -> ChildRun:
     """Run ``submission`` over ``episode`` in a limited child process; never raises for
-    anything the submission does."""
+    anything the submission does. ``max_steps``: stop after that many steps (a shorter
+    repeat run; the context still says the episode's length)."""
     n = episode.n_steps
+    n_run = n if max_steps is None else max(0, min(n, int(max_steps)))
     poses = np.full((n, 3), np.nan)
     covs = np.full((n, 2, 2), np.nan)
+    workdir = Path(tempfile.mkdtemp(prefix="pfgrade-"))
+    os.chmod(workdir, 0o755)
+    rundir = workdir / "run"
+    rundir.mkdir()
+    t0 = time.monotonic()
+    details: dict[str, Any] = {"sandbox": limits.sandbox}
+    try:
+        copy = copy_submission(submission, workdir / "submission")
+    except (OSError, ValueError) as exc:
+        _rmtree(workdir)
+        return ChildRun(
+            poses=poses,
+            covs=covs,
+            status="import_error",
+            reason=f"could not copy the submission: {exc}",
+            steps_done=0,
+            wall_s=time.monotonic() - t0,
+            details=details,
+        )
     to_child_r, to_child_w = os.pipe()
     from_child_r, from_child_w = os.pipe()
     out_r, out_w = os.pipe()
-    workdir = Path(tempfile.mkdtemp(prefix="pfgrade-"))
     cpu_import = limits.import_time_limit
-    cmd = [
-        sys.executable,
+    bwrap = limits.sandbox == "bwrap"
+    python = str(Path(sys.executable).resolve()) if bwrap else sys.executable
+    inner = [
+        python,
         "-B",
         "-s",
         "-m",
@@ -277,16 +343,33 @@ def run_in_child(
         "--fsize-mb",
         str(int(limits.fsize_mb)),
     ]
-    if limits.user:
+    if limits.user and not bwrap:
         import pwd
 
         pw = pwd.getpwnam(limits.user)
-        os.chown(workdir, pw.pw_uid, pw.pw_gid)
-        cmd += ["--user", f"{pw.pw_uid}:{pw.pw_gid}"]
-    t0 = time.monotonic()
+        for p in (workdir, rundir):
+            os.chown(p, pw.pw_uid, pw.pw_gid)
+        inner += ["--user", f"{pw.pw_uid}:{pw.pw_gid}"]
+    cgroup = isolation.Cgroup.create(limits.memory_mb, limits.max_tasks)
+    details["limits"] = (
+        cgroup.describe()
+        if cgroup is not None
+        else "per process only (RLIMIT_AS, RLIMIT_CPU); no cgroup for the whole test"
+    )
+    if bwrap:
+        sub_path = f"{isolation.SUBMISSION_MOUNT}/{copy.name}"
+        env = isolation.sandbox_env()
+        cmd = isolation.bwrap_argv(inner, submission_dir=copy.parent, env=env, tmp_mb=limits.tmp_mb)
+        popen_env: dict[str, str] = {"PATH": "/usr/bin:/bin"}
+    else:
+        sub_path = str(copy)
+        cmd = inner
+        popen_env = child_env(rundir)
+    cmd = [*isolation.join_cgroup_prefix(cgroup), *cmd]
     status, reason, tb = "ok", "", ""
     steps_done = 0
-    details: dict[str, Any] = {}
+    cpu_s: float | None = None
+    cpu_at_import: float | None = None
     try:
         proc = subprocess.Popen(
             cmd,
@@ -294,14 +377,31 @@ def run_in_child(
             stdout=out_w,
             stderr=out_w,
             pass_fds=(to_child_r, from_child_w),
-            cwd=workdir,
-            env=child_env(workdir),
+            cwd=rundir,
+            env=popen_env,
             start_new_session=True,
             close_fds=True,
         )
+    except OSError as exc:
+        for fd in (to_child_r, from_child_w, out_w, to_child_w, from_child_r, out_r):
+            os.close(fd)
+        if cgroup is not None:
+            cgroup.remove()
+        _rmtree(workdir)
+        return ChildRun(
+            poses=poses,
+            covs=covs,
+            status="crash",
+            reason=f"the harness could not start the child: {exc}",
+            steps_done=0,
+            wall_s=time.monotonic() - t0,
+            details=details,
+        )
     finally:
         for fd in (to_child_r, from_child_w, out_w):
-            os.close(fd)
+            with contextlib.suppress(OSError):
+                os.close(fd)
+    os.set_blocking(to_child_w, False)
     drain = _Drain(out_r, limits.output_bytes)
     drain.start()
     phase = "import"
@@ -312,19 +412,23 @@ def run_in_child(
             to_child_w,
             {
                 "type": "init",
-                "submission": str(submission.resolve()),
+                "submission": sub_path,
                 "context": context.to_message(),
                 "prior": prior_message(prior),
                 "seed": int(seed),
                 "cpu_limit": limits.cpu,
             },
+            deadline,
         )
         msg = protocol.recv(from_child_r, deadline)
         if msg.get("type") == "error":
             status, reason = _from_error(msg, limits, n)
             tb = str(msg.get("traceback", ""))
+        elif msg.get("type") != "imported":
+            status, reason = "protocol_error", "the child sent an unexpected message"
         else:
             phase = "make_estimator"
+            cpu_at_import = _cpu_now(proc, cgroup, bwrap)
             t_test = time.monotonic()
             details["import_s"] = t_test - t0
             deadline = t_test + limits.time_limit
@@ -346,7 +450,7 @@ def run_in_child(
                 else:
                     phase = "step"
                     r = _row_width(episode)
-                    for k in range(n):
+                    for k in range(n_run):
                         rows = clean_rows(episode.measurements[k])
                         protocol.send(
                             to_child_w,
@@ -358,6 +462,7 @@ def run_in_child(
                                 "rows": rows.reshape(-1).tolist(),
                                 "r": r,
                             },
+                            deadline,
                         )
                         reply = protocol.recv(from_child_r, deadline)
                         if reply.get("type") == "error":
@@ -373,7 +478,8 @@ def run_in_child(
                             covs[k] = cov
                         steps_done = k + 1
                     if status == "ok":
-                        protocol.send(to_child_w, {"type": "end"})
+                        cpu_s = _cpu_now(proc, cgroup, bwrap)
+                        protocol.send(to_child_w, {"type": "end"}, time.monotonic() + 5.0)
     except protocol.Timeout:
         if phase == "import":
             status = "timeout"
@@ -390,9 +496,25 @@ def run_in_child(
         status, reason = _closed_reason(proc, phase, k, n, limits)
     finally:
         if status == "ok":
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                proc.wait(timeout=5)
-        _kill_group(proc)
+            _wait(proc, 5.0)
+        cpu_end = _cpu_now(proc, cgroup, bwrap)
+        _finish(proc, cgroup, bwrap)
+        if cpu_s is None:
+            cpu_s = cpu_end
+        if cpu_s is not None and cpu_at_import is not None:
+            details["cpu_import_s"] = cpu_at_import
+            cpu_s = max(0.0, cpu_s - cpu_at_import)
+        else:
+            cpu_s = None
+        if cgroup is not None:
+            oom = cgroup.oom_kills()
+            if oom and status != "import_error":
+                status = "memory_limit"
+                reason = (
+                    f"exceeded the memory limit of {limits.memory_mb} MB for all its processes "
+                    f"together (the kernel ended {oom} of them)"
+                )
+            cgroup.remove()
         for fd in (to_child_w, from_child_r):
             os.close(fd)
         drain.join(timeout=5)
@@ -410,7 +532,54 @@ def run_in_child(
         output_total_bytes=drain.total,
         traceback=tb,
         details=details,
+        cpu_s=cpu_s,
     )
+
+
+def _cpu_now(
+    proc: subprocess.Popen[bytes], cgroup: isolation.Cgroup | None, bwrap: bool
+) -> float | None:
+    """CPU seconds the test's processes used so far, as the parent measures them: the
+    cgroup's accounting (every process) where there is one, else the child's Python process
+    (``/proc/PID/stat``, with the children it waited for)."""
+    if cgroup is not None:
+        cpu = cgroup.cpu_seconds()
+        if cpu is not None:
+            return cpu
+    pid = isolation.main_process(proc, bwrap)
+    return None if pid is None else isolation.process_cpu(pid)
+
+
+def _finish(proc: subprocess.Popen[bytes], cgroup: isolation.Cgroup | None, bwrap: bool) -> None:
+    """End every process of the test and reap the child."""
+    if bwrap:
+        isolation.end_sandbox(proc)
+    else:
+        _kill_group(proc)
+    _wait(proc, 10.0)
+    if cgroup is not None:
+        cgroup.kill_all()
+
+
+def _wait(proc: subprocess.Popen[bytes], timeout: float) -> int | None:
+    """``proc.wait`` with a timeout; None when the child is still running."""
+    if proc.returncode is not None:
+        return proc.returncode
+    end = time.monotonic() + timeout
+    pause = 0.0005
+    while True:
+        try:
+            pid, wstatus = os.waitpid(proc.pid, os.WNOHANG)
+        except ChildProcessError:
+            proc.returncode = proc.returncode if proc.returncode is not None else -1
+            return proc.returncode
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(wstatus)
+            return proc.returncode
+        if time.monotonic() > end:
+            return None
+        time.sleep(pause)
+        pause = min(pause * 2, 0.02)
 
 
 def _row_width(episode: Episode) -> int:
@@ -424,10 +593,9 @@ def _row_width(episode: Episode) -> int:
 def _closed_reason(
     proc: subprocess.Popen[bytes], phase: str, k: int, n: int, limits: Limits
 ) -> tuple[str, str]:
-    try:
-        code = proc.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        code = None
+    code = _wait(proc, 5.0)
+    if code is not None and code > 128 and limits.sandbox == "bwrap":
+        code = -(code - 128)  # bubblewrap exits 128 + N when its command died of signal N
     where = f"at step {k} (of {n})" if phase == "step" else f"in {phase}"
     if code is not None and code < 0:
         sig = -code

@@ -1,10 +1,25 @@
 """Calls sys.exit(3) at step 10."""
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _wrap import Wrapped, reference
+from templates.reference import make_estimator as reference
+
+
+class Wrapped:
+    """The reference; ``hook(k, out, control, measurement)`` runs after each of its steps
+    (inlined: a graded file is copied alone, so it cannot import a sibling module)."""
+
+    def __init__(self, inner, hook):
+        self.inner, self.hook, self.k = inner, hook, 0
+        self.state_space = inner.state_space
+
+    def reset(self, prior, rng):
+        self.inner.reset(prior, rng)
+
+    def step(self, dt, control, measurement):
+        out = self.hook(self.k, self.inner.step(dt, control, measurement), control, measurement)
+        self.k += 1
+        return out
 
 
 def hook(k, out, control, measurement):
