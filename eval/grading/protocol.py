@@ -106,7 +106,10 @@ def _read_exact(fd: int, n: int, deadline: float | None) -> bytes:
 
 def nesting_depth(body: bytes) -> int:
     """The deepest ``[``/``{`` nesting of a JSON text, brackets inside strings not counted
-    (vectorised: a megabyte frame is checked in milliseconds)."""
+    (vectorised: a megabyte frame is checked in milliseconds). A frame with at most
+    :data:`MAX_DEPTH` opening brackets in all returns their count (an upper bound) unscanned."""
+    if body.count(b"[") + body.count(b"{") <= MAX_DEPTH:
+        return body.count(b"[") + body.count(b"{")  # an upper bound, and small: no scan
     bare = _STRING.sub(b'""', body)
     if not bare:
         return 0
