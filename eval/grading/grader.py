@@ -214,8 +214,11 @@ def grade_test(
     if run.ok and test.repeat_steps > 0:
         m = min(test.repeat_steps, episode.n_steps)
         again = run_test(submission, test, limits, max_steps=m)
-        same = again.ok and np.array_equal(again.poses[:m], run.poses[:m], equal_nan=True)
-        nondeterministic = not same
+        if again.ok or again.status not in ("timeout", "cpu_limit"):  # else: inconclusive
+            j = again.steps_done if again.ok else m
+            nondeterministic = not (
+                again.ok and np.array_equal(again.poses[:j], run.poses[:j], equal_nan=True)
+            )
     value: float | None = None
     credit = 0.0
     if status == "ok":

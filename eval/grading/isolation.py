@@ -123,7 +123,9 @@ def _python_roots() -> list[Path]:
     """The folders of the Python installation the child needs (prefixes and site-packages)."""
     roots: list[Path] = []
     for p in (sys.base_prefix, sys.prefix, sys.exec_prefix, *site.getsitepackages()):
+        roots.append(Path(p))
         roots.append(Path(p).resolve())
+    roots.append(Path(sys.executable).parent)
     roots.append(Path(sys.executable).resolve().parent)
     out: list[Path] = []
     for r in sorted(set(roots), key=lambda p: len(p.parts)):

@@ -323,9 +323,8 @@ def run_in_child(
     out_r, out_w = os.pipe()
     cpu_import = limits.import_time_limit
     bwrap = limits.sandbox == "bwrap"
-    python = str(Path(sys.executable).resolve()) if bwrap else sys.executable
     inner = [
-        python,
+        sys.executable,
         "-B",
         "-s",
         "-m",
