@@ -163,7 +163,11 @@ def bwrap_argv(
     exe = bwrap_path()
     if exe is None:  # pragma: no cover - resolve_sandbox checked it
         raise GradingError("bubblewrap is not installed")
-    args = [exe, *_namespace_args(), "--hostname", "grading", *_system_args()]
+    # The private tmpfs first: binds that live under /tmp (a project unpacked there) are then
+    # mounted on top of it instead of being hidden by it.
+    args = [exe, *_namespace_args(), "--hostname", "grading"]
+    args += ["--perms", "1777", "--size", str(int(tmp_mb) * 1024 * 1024), "--tmpfs", SANDBOX_TMP]
+    args += _system_args()
     for root in _python_roots():
         args += ["--ro-bind", str(root), str(root)]
     for pkg in PROJECT_PACKAGES:
@@ -175,7 +179,6 @@ def bwrap_argv(
         args += ["--perms", "0555", "--size", "4096", "--tmpfs", str(data)]
     args += ["--ro-bind", str(submission_dir), SUBMISSION_MOUNT]
     args += ["--proc", "/proc", "--dev", "/dev"]
-    args += ["--perms", "1777", "--size", str(int(tmp_mb) * 1024 * 1024), "--tmpfs", SANDBOX_TMP]
     args += ["--chdir", SANDBOX_TMP, "--clearenv"]
     for key, value in env.items():
         args += ["--setenv", key, value]
