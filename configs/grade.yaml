@@ -1,4 +1,4 @@
-# Config of `python -m eval.grade` (the grading harness; see README, "Grading").
+# Config of `python -m eval.grade`, the grading harness.
 # Student:    python -m eval.grade submission=my_filter.py
 # Instructor: python -m eval.grade submissions=DIR rubric=RUBRIC [hydra/launcher=joblib]
 submission: null     # one submission: a .py file or a folder with __init__.py
@@ -10,6 +10,10 @@ child_user: null     # sandbox=process only: run submissions as this user (the g
 sandbox: auto        # bwrap (bubblewrap namespaces) | process (plain child) | auto: bwrap where it runs
 regrade: changed     # class: skip students whose submission, rubric and project are unchanged; all: regrade everyone
 student_index: null  # internal: which student a job of the class sweep grades
+
+defaults:
+  - override hydra/help: grade
+  - _self_
 
 hydra:
   run:
