@@ -23,8 +23,17 @@ seed: 0
 # resample only when ESS < f * particles.
 resample_threshold: null
 
+# How runs are scored (eval/trajectory.py; docs/explanation/statistics.md).
+evaluation:
+  rpe_distance: 1.0    # m, window of the distance RPE (travelled along the ground truth)
+  rpe_time: 1.0        # s, window of the time RPE
+  align: false         # true: SE(2) Umeyama-align the estimate onto the truth before ATE/RPE/NEES
+                       # (for logs whose estimate and truth frames differ; map-frame runs: false)
+
 output:
   plots: true          # write trajectory.png and error.png
+  diagnostics: true    # with plots: also diagnostics.png (errors ±2σ, NEES, NIS, ESS)
+  tum: true            # write estimate.tum (and truth.tum) in the TUM format that evo reads
   snapshot_every: 50   # keep the belief every N steps for the trajectory plot
   progress: auto       # progress bar: auto (only on a terminal), true, false
   resume: true         # skip a run whose directory already holds a finished run of this config

@@ -44,7 +44,7 @@ import yaml
 from datasets.atomic import atomic_write_text
 from eval import report_figures as rf
 from eval.results import METRICS_FILE, STEPS_FILE, is_complete, load_metrics, load_run
-from eval.stats import ci_table, format_ci
+from eval.stats import ci_table, comparison_rows, format_ci, ranking, verdict
 from models.errors import EstimationError
 
 RESULTS_CSV = "results.csv"
@@ -56,6 +56,7 @@ FIGURES_DIR = "report_figures"
 TABLE_METRICS: tuple[tuple[str, str, int], ...] = (
     ("path_rmse", "path RMSE [m]", 3),
     ("ate_rmse", "ATE RMSE [m]", 3),
+    ("rpe_dist_trans_rmse", "RPE per window [m]", 3),
     ("nees_in_bounds", "NEES in 95% bounds", 2),
     ("runtime_s", "filter time [s]", 3),
 )
@@ -233,7 +234,7 @@ def comparison_table(df: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame
 
 
 #: Metrics that are results of the estimate (not timings): equal over seeds = deterministic.
-RESULT_METRICS = ("path_rmse", "ate_rmse", "nees_in_bounds")
+RESULT_METRICS = ("path_rmse", "ate_rmse", "rpe_dist_trans_rmse", "nees_in_bounds")
 
 
 def _identical_results(runs: pd.DataFrame) -> bool:
@@ -268,7 +269,7 @@ def format_table(table: pd.DataFrame) -> pd.DataFrame:
             if eq and m in RESULT_METRICS and math.isfinite(a):
                 cells.append(f"{a:.{digits}f} (all {n} seeds equal)")
             else:
-                cells.append(format_ci(a, b, c, digits))
+                cells.append(format_ci(a, b, c, digits, n=int(n)))
         out[heading] = cells
     return out
 
@@ -406,12 +407,22 @@ def primary_metric(runs: pd.DataFrame) -> tuple[str, str, str] | None:
     return None
 
 
-def _best_runs(runs: pd.DataFrame, metric: str = "path_rmse") -> pd.DataFrame:
-    """The run with the lowest ``metric`` of each estimator."""
-    ok = runs.assign(**{metric: pd.to_numeric(runs[metric], errors="coerce")})
-    ok = ok[ok[metric].notna()]
-    idx = ok.groupby("estimator", sort=True)[metric].idxmin()
-    return ok.loc[idx.to_numpy()]
+def median_runs(runs: pd.DataFrame, table: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """For each estimator, the median-seed run (by ``metric``) of its best variant: the run a
+    reader should expect, not the luckiest seed. With an even number of seeds, the lower of
+    the two middle runs; ties go to the lower seed."""
+    best = best_variants(table, metric).drop_duplicates("estimator", keep="first")
+    picked = []
+    for variant in best["variant"]:
+        sel = runs[runs["variant"] == variant].assign(
+            _v=lambda d: pd.to_numeric(d[metric], errors="coerce")
+        )
+        sel = sel[sel["_v"].notna()].sort_values(["_v", "seed"], kind="stable")
+        if len(sel):
+            picked.append(sel.iloc[(len(sel) - 1) // 2])
+    if not picked:
+        return runs.iloc[:0]
+    return pd.DataFrame(picked).drop(columns="_v").sort_values("estimator", kind="stable")
 
 
 # -- the document -----------------------------------------------------------------------------
@@ -584,19 +595,25 @@ def build_report(
             "and are counted once."
         )
     doc.para(
-        "Cells are the mean over seeds with its 95% confidence interval `[lo, hi]` "
-        "(Student t with n - 1 degrees of freedom; `(n=1)`: a single seed, no interval). "
+        "Cells are the mean over seeds with its 95% confidence interval `[lo, hi]`, made to fit "
+        "the metric: errors and times (nonnegative, skewed) get a BCa bootstrap of the mean, "
+        "which never leaves the range of the values (at least 3 seeds; `(n=2)`: too few for an "
+        "interval); fractions (NEES in bounds) get a Wilson score interval at the effective "
+        "number of steps (Kish's, from the spread between seeds), which never leaves [0, 1]; "
+        "`(n=1)`: a single seed, no interval. "
         "Path RMSE: distance to the expected path; ATE RMSE: distance to ground truth "
-        "(— without it); NEES in 95% bounds: the fraction of steps whose position NEES lies "
-        "inside the two-sided 95% chi-square(2) bounds [0.051, 7.38] (0.95 for a consistent "
-        "filter); filter time: estimator time per run, excluding I/O. The intervals cover the "
-        "estimators' own randomness (their seeds) on each fixed dataset, not variation between "
-        "datasets. `(all N seeds equal)`: the seeds gave identical results (a deterministic "
-        "estimator such as a Kalman filter), so the value is that of one run and no interval "
-        "is given. A lower bound below 0 is what the t-interval gives for few, spread-out "
-        "seeds: the data do not bound the mean from below; run more seeds. Filter times are "
-        "measured as the runs ran, in parallel with each other and whatever else the machine "
-        "did: compare them within one sweep only (speed is measured by the benchmarks)."
+        "(— without it); RPE per window: the translation error of the relative motion over "
+        "each window of `evaluation.rpe_distance` metres along the truth (drift, blind to an "
+        "offset carried from the past); NEES in 95% bounds: the fraction of steps whose "
+        "position NEES lies inside the two-sided 95% chi-square(2) bounds [0.051, 7.38] (0.95 "
+        "for a consistent filter); filter time: estimator time per run, excluding I/O. The "
+        "intervals cover the estimators' own randomness (their seeds) on each fixed dataset, "
+        "not variation between datasets. `(all N seeds equal)`: the seeds gave identical "
+        "results (a deterministic estimator such as a Kalman filter), so the value is that of "
+        "one run and no interval is given. Filter times are measured as the runs ran, in "
+        "parallel with each other and whatever else the machine did: compare them within one "
+        "sweep only (speed is measured by the benchmarks). The definitions and equations are "
+        "in docs/explanation/statistics.md."
     )
     for ds_i, (_ds_id, runs) in enumerate(runs_all.groupby("dataset_id", sort=False)):
         _dataset_section(doc, runs, runs_all, fig_dir, ds_i, base)
@@ -616,6 +633,7 @@ def _dataset_section(
     if primary is None:
         doc.para("This dataset has neither an expected path nor ground truth: no error figures.")
     else:
+        _paired_comparisons(doc, runs, table, primary)
         _error_figures(doc, runs, table, base, fig_dir, tag, title, primary)
     _configurations(doc, runs, table)
 
@@ -641,15 +659,18 @@ def _error_figures(
         doc.heading(f"Particles against {name} (the report's Fig. 6)", 3)
         doc.figure(rel, png, f"Number of particles against {name}, mean over seeds with 95% CI")
 
-    best = _best_runs(runs, metric)
-    if len(best):
+    median = median_runs(runs, table, metric)
+    if len(median):
         tracks, first = [], None
-        for i, (_, r) in enumerate(best.iterrows()):
+        for i, (_, r) in enumerate(median.iterrows()):
             res = load_run(base / r["run_dir"])
             first = first or res
+            n_seeds = int((runs["variant"] == r["variant"]).sum())
             tracks.append(
                 rf.Track(
-                    label=f"{_describe_run(r)}: {name} {float(r[metric]):.3f} m",
+                    label=(
+                        f"{_describe_run(r)} (median of {n_seeds}): {name} {float(r[metric]):.3f} m"
+                    ),
                     xy=res.arrays["means"][:, :2],
                     color=rf.color_for(str(r["estimator"]), i),
                     lw=max(2.8 - 0.7 * i, 1.0),  # earlier, wider: overlapping tracks stay visible
@@ -666,13 +687,17 @@ def _error_figures(
             truth=a.get("truth"),
             landmarks=a.get("landmarks"),
         )
-        ax.set_title(f"Best run of each estimator on {title}", fontsize=10)
-        rel = f"{FIGURES_DIR}/{tag}_best_trajectories.png"
+        ax.set_title(f"Median-seed run of each estimator on {title}", fontsize=10)
+        rel = f"{FIGURES_DIR}/{tag}_median_trajectories.png"
         png = rf.save_png(fig, fig_dir / Path(rel).name)
-        doc.heading("Trajectories of the best run of each estimator", 3)
+        doc.heading("Trajectories of the median seed of each estimator", 3)
         doc.figure(
-            rel, png, f"Best run (lowest {name}) of each estimator over the references it has"
+            rel,
+            png,
+            f"Median-seed run (by {name}) of each estimator's best variant, over the "
+            "references it has",
         )
+        _median_diagnostics(doc, median, base, fig_dir, tag)
 
     curves_t = _running_curves(runs, table, base, metric, err_col)
     if curves_t:
@@ -687,6 +712,80 @@ def _error_figures(
             "and start: mean over seeds with 95% CI"
         )
         doc.figure(rel, png, caption)
+
+
+#: Metrics the paired comparisons test (lower is better): (key, name, unit).
+PAIRED_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("heading_rmse", "heading RMSE", "rad"),
+    ("rpe_dist_trans_rmse", "RPE per window (translation)", "m"),
+)
+
+
+def best_variants(table: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """The row of each estimator and start with the lowest mean ``metric`` in a
+    :func:`comparison_table`."""
+    col = f"{metric}_mean"
+    ok = table[pd.to_numeric(table[col], errors="coerce").notna()]
+    if not len(ok):
+        return ok
+    ok = ok.sort_values(col, kind="stable")
+    return ok.drop_duplicates(["estimator", "start"], keep="first")
+
+
+def _paired_comparisons(
+    doc: Doc, runs: pd.DataFrame, table: pd.DataFrame, primary: tuple[str, str, str]
+) -> None:
+    """Which estimator is better on which metric, over the same seeds (Wilcoxon signed-rank)."""
+    metric, _col, name = primary
+    best = best_variants(table, metric)
+    lines: list[str] = []
+    cells: list[dict[str, Any]] = []
+    for start, rows in best.groupby("start", sort=True):
+        if rows["estimator"].nunique() < 2:
+            continue
+        label = {v: str(e) for v, e in zip(rows["variant"], rows["estimator"], strict=True)}
+        sub = runs[runs["variant"].isin(label)].copy()
+        sub["_group"] = sub["variant"].map(label)
+        for key, mname, unit in ((metric, name, "m"), *PAIRED_METRICS):
+            if key not in sub or pd.to_numeric(sub[key], errors="coerce").notna().sum() == 0:
+                continue
+            sentence, cmp = ranking(sub, "_group", key, mname)
+            lines.append(f"{start} start. {sentence}")
+            lines += [verdict(r, mname, unit) for _, r in cmp.iterrows()]
+            cells += [{"start": start, **c} for c in comparison_rows(cmp, mname, unit)]
+    if not lines:
+        return
+    doc.heading("Which estimator is better (paired over seeds)", 3)
+    doc.para(
+        "Each estimator's best variant (lowest mean "
+        f"{name}) against the others over the runs they share (same dataset, same seed): the "
+        "median of the paired differences with its distribution-free interval (order "
+        "statistics; its actual coverage in brackets) and the two-sided Wilcoxon signed-rank "
+        "test, Holm-adjusted over the pairs of a metric. Lower is better on every metric here. "
+        "A deterministic filter's repeated seeds count once."
+    )
+    doc.table(pd.DataFrame(cells))
+    for line in lines:
+        doc.para(line)
+
+
+def _median_diagnostics(
+    doc: Doc, median: pd.DataFrame, base: Path, fig_dir: Path, tag: str
+) -> None:
+    """The diagnostics figure (eval/diagnostics.py) of each estimator's median-seed run."""
+    from eval.diagnostics import diagnostics_figure
+
+    doc.heading("Diagnostics of the median seed of each estimator", 3)
+    for _, r in median.iterrows():
+        fig = diagnostics_figure(load_run(base / r["run_dir"]))
+        rel = f"{FIGURES_DIR}/{tag}_diagnostics_{r['estimator']}.png"
+        png = rf.save_png(fig, fig_dir / Path(rel).name)
+        doc.figure(
+            rel,
+            png,
+            f"{_describe_run(r)}: errors with ±2σ bands, NEES and NIS against their 95% "
+            "bounds, ESS and resampling",
+        )
 
 
 def _configurations(doc: Doc, runs: pd.DataFrame, table: pd.DataFrame) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -200,17 +201,24 @@ def plot_tracks(
 
 
 def band_over_runs(series: Sequence[pd.Series | np.ndarray], confidence: float = 0.95) -> tuple:
-    """Per-step mean and Student-t CI over runs of equal length (truncated to the shortest)."""
+    """Per-step mean and Student-t CI over runs of equal length (truncated to the shortest),
+    clipped to the range of the runs at that step: a band never leaves the data it summarises
+    (an RMSE band on a log axis never dips towards 0, nor below the lowest run)."""
     from scipy import stats as st
 
     n_t = min(len(s) for s in series)
     y = np.vstack([np.asarray(s, dtype=np.float64)[:n_t] for s in series])
-    mean = np.nanmean(y, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps stay NaN
+        mean = np.nanmean(y, axis=0)
+        y_min, y_max = np.nanmin(y, axis=0), np.nanmax(y, axis=0)
     n = np.sum(np.isfinite(y), axis=0)
     if y.shape[0] < 2:
         nan = np.full(n_t, np.nan)
         return mean, nan, nan
-    sd = np.nanstd(y, axis=0, ddof=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        sd = np.nanstd(y, axis=0, ddof=1)
     half = st.t.ppf((1 + confidence) / 2, np.maximum(n - 1, 1)) * sd / np.sqrt(np.maximum(n, 1))
     half = np.where(n >= 2, half, np.nan)
-    return mean, mean - half, mean + half
+    return mean, np.fmax(mean - half, y_min), np.fmin(mean + half, y_max)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,11 @@ import pandas as pd
 
 from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
-from eval import interrupt, metrics, wiring
+from eval import interrupt, metrics, trajectory, wiring
 from eval.results import RunResult, save_run
+
+#: The ``evaluation`` settings a config may leave out (configs/config.yaml documents them).
+EVALUATION_DEFAULTS: dict[str, Any] = {"rpe_distance": 1.0, "rpe_time": 1.0, "align": False}
 
 #: Fraction of a chi-square(2) distribution inside the two-sided 95% bounds.
 CHI2_2_LO, CHI2_2_HI = 0.0506356, 7.3777589
@@ -33,10 +37,10 @@ def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
     """Kalman filters' NIS: mean NIS per degree of freedom (1 if consistent) and the fraction of
     updates inside the two-sided 95 % chi-square bounds (0.95 if consistent); null otherwise."""
     if fr.nis is None or fr.nis_dof is None:
-        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None, "nis_steps": None}
     ok = np.isfinite(fr.nis) & (fr.nis_dof > 0)
     if not np.any(ok):
-        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None, "nis_steps": None}
     from scipy.stats import chi2
 
     nis, dof = fr.nis[ok], fr.nis_dof[ok]
@@ -44,7 +48,56 @@ def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
     return {
         "nis_mean_per_dof": float(np.sum(nis) / np.sum(dof)),
         "nis_in_bounds": float(np.mean(inside)),
+        "nis_steps": int(nis.size),
     }
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """The pose the metrics score (aligned onto the truth if asked), the trajectory metrics
+    and their per-step columns."""
+
+    pose: np.ndarray
+    metrics: dict[str, Any]
+    columns: dict[str, np.ndarray]
+
+
+def trajectory_scoring(
+    cfg: dict[str, Any], episode: Episode, t: np.ndarray, pose: np.ndarray
+) -> Scoring:
+    """RPE over the ``evaluation`` windows and, with ``evaluation.align``, the SE(2) alignment
+    of the estimate onto the truth (see :mod:`eval.trajectory`)."""
+    ev = {**EVALUATION_DEFAULTS, **(cfg.get("evaluation") or {})}
+    n = len(t)
+    nan = np.full(n, np.nan)
+    truth = episode.truth if episode.has_truth else None
+    metrics_out: dict[str, Any] = {
+        "aligned": False,
+        "rpe_distance_m": float(ev["rpe_distance"]),
+        "rpe_time_s": float(ev["rpe_time"]),
+    }
+    if truth is not None and ev["align"]:
+        try:
+            se2 = trajectory.umeyama_se2(pose[:, :2], truth[:, :2])
+        except ValueError as exc:
+            raise wiring.ConfigError(f"evaluation.align: {exc}") from exc
+        pose = se2.apply(pose)
+        metrics_out.update(aligned=True, align_yaw=se2.theta, align_t=se2.t.tolist())
+    cols: dict[str, np.ndarray] = {}
+    for key, delta, unit in (
+        ("dist", float(ev["rpe_distance"]), "m"),
+        ("time", float(ev["rpe_time"]), "s"),
+    ):
+        if truth is not None:
+            r = trajectory.rpe(t, pose, truth, delta, unit)
+            trans, rot = r.trans, r.rot
+        else:
+            trans, rot = nan, nan
+        cols[f"rpe_trans_{key}"] = trans
+        cols[f"rpe_rot_{key}"] = rot
+        metrics_out[f"rpe_{key}_trans_rmse"] = metrics.rmse(trans) if truth is not None else None
+        metrics_out[f"rpe_{key}_rot_rmse"] = metrics.rmse(rot) if truth is not None else None
+    return Scoring(pose, metrics_out, cols)
 
 
 def summarize(
@@ -53,6 +106,8 @@ def summarize(
     """Metrics dict and the per-step table of a finished filter run."""
     ix, iy, iyaw = state_pose
     pose = fr.means[:, [ix, iy, iyaw]]
+    scoring = trajectory_scoring(cfg, episode, fr.t, pose)
+    pose = scoring.pose
     expected = episode.scenario.expected_path
     path_err = (
         metrics.path_error(pose, expected) if expected is not None else np.full(fr.n_steps, np.nan)
@@ -66,6 +121,9 @@ def summarize(
         else np.full(fr.n_steps, np.nan)
     )
     pose_covs = fr.covs[:, [ix, iy]][:, :, [ix, iy]]
+    if scoring.metrics["aligned"]:  # the covariance turns with the estimate
+        r = trajectory.rotation(scoring.metrics["align_yaw"])
+        pose_covs = r @ pose_covs @ r.T
     nees = (
         metrics.position_nees(pose, pose_covs, truth)
         if truth is not None
@@ -115,6 +173,8 @@ def summarize(
             if finite_nees.size
             else None
         ),
+        "nees_steps": int(finite_nees.size) if finite_nees.size else None,
+        **scoring.metrics,
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
         **_nis_metrics(fr),
         "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
@@ -141,7 +201,9 @@ def summarize(
             "resampled": fr.resampled,
             "updated": fr.updated,
             "log_likelihood": fr.log_likelihood,
+            **scoring.columns,
             "nis": fr.nis if fr.nis is not None else np.full(fr.n_steps, np.nan),
+            "nis_dof": fr.nis_dof if fr.nis_dof is not None else np.zeros(fr.n_steps, int),
             "recovered": fr.recovered,
             "step_time_ms": fr.step_time * 1e3,
         }
@@ -261,10 +323,31 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
         out.mkdir(parents=True, exist_ok=True)
         plot_trajectory(result, out / "trajectory.png")
         plot_error(result, out / "error.png")
+        if output.get("diagnostics", True):
+            from eval.diagnostics import DIAGNOSTICS_FILE, write_diagnostics
+
+            write_diagnostics(result, out / DIAGNOSTICS_FILE)
+    if output.get("tum", True):
+        write_tum_files(result, out)
     m["wall_s"] = time.perf_counter() - t_start
     interrupt.check()
     save_run(result, out)
     return result
+
+
+#: The TUM trajectory files a run writes (eval/trajectory.py): the estimate, and the truth.
+ESTIMATE_TUM, TRUTH_TUM = "estimate.tum", "truth.tum"
+
+
+def write_tum_files(result: RunResult, out: Path) -> None:
+    """``estimate.tum`` (the scored pose: aligned if ``evaluation.align``) and, where the
+    dataset has ground truth, ``truth.tum``, for evo and the TUM benchmark tools."""
+    out.mkdir(parents=True, exist_ok=True)
+    s = result.steps
+    trajectory.write_tum(out / ESTIMATE_TUM, s["t"].to_numpy(), s[["x", "y", "yaw"]].to_numpy())
+    truth = result.arrays.get("truth")
+    if truth is not None and np.isfinite(truth).any():
+        trajectory.write_tum(out / TRUTH_TUM, result.arrays["t"], truth)
 
 
 def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:

@@ -13,7 +13,7 @@ from scipy import stats
 
 from eval import report_figures as rf
 from eval.report import comparison_table, dedupe_seeds, format_table, rerun_command
-from eval.stats import ci_table, format_ci, mean_ci
+from eval.stats import bootstrap_ci, ci_table, format_ci, mean_ci
 from eval.sweep import count_jobs
 
 
@@ -65,14 +65,20 @@ def test_ci_table_groups_and_values() -> None:
             "start": ["known"] * 4 + ["unknown"] * 2,
             "particles": [10, 10, 10, 10, 10, 10],
             "path_rmse": [1.0, 2.0, 3.0, 4.0, 5.0, None],
+            "mean_log_likelihood": [1.0, 2.0, 3.0, 4.0, 5.0, None],
         }
     )
-    t = ci_table(df, ["start", "particles"], ["path_rmse"])
+    t = ci_table(df, ["start", "particles"], ["path_rmse", "mean_log_likelihood"])
     assert list(t["start"]) == ["known", "unknown"]
     assert list(t["runs"]) == [4, 2]
     known = t.iloc[0]
     assert known["path_rmse_mean"] == pytest.approx(2.5)
-    assert known["path_rmse_hi"] - known["path_rmse_mean"] == pytest.approx(2.0542603, abs=1e-6)
+    # an RMSE (nonnegative, skewed) gets the bootstrap; an unbounded metric Student t
+    boot = bootstrap_ci([1.0, 2.0, 3.0, 4.0])
+    assert known["path_rmse_method"] == "bootstrap"
+    assert (known["path_rmse_lo"], known["path_rmse_hi"]) == pytest.approx((boot.lo, boot.hi))
+    assert known["mean_log_likelihood_method"] == "t"
+    assert known["mean_log_likelihood_hi"] - 2.5 == pytest.approx(2.0542603, abs=1e-6)
     unknown = t.iloc[1]
     assert unknown["path_rmse_n"] == 1 and unknown["path_rmse_mean"] == 5.0
     assert math.isnan(unknown["path_rmse_lo"])
@@ -137,8 +143,9 @@ def test_comparison_table_other_column_and_kf_dedupe() -> None:
     shown = format_table(table)
     assert "other settings" in shown.columns
     assert shown.iloc[0]["particles"] == "—" and shown.iloc[0]["ATE RMSE [m]"] == "—"
-    # EKF 0.25, 0.35: mean 0.3, s / sqrt(2) = 0.05, t(0.975, 1) = 12.706: half-width 0.6353
-    assert shown.iloc[0]["path RMSE [m]"] == "0.300 [-0.335, 0.935]"
+    # EKF 0.25, 0.35: Student t would give 0.300 [-0.335, 0.935], below the RMSE's range;
+    # two seeds are too few for a bootstrap, so no interval is shown
+    assert shown.iloc[0]["path RMSE [m]"] == "0.300 (n=2)"
 
 
 def test_rerun_command_single_and_seed_sweep() -> None:
@@ -159,15 +166,29 @@ def test_count_jobs() -> None:
     assert count_jobs(["particles=[1"]) is None
 
 
-def test_band_over_runs_matches_mean_ci() -> None:
+def test_band_over_runs_is_the_t_interval_clipped_to_the_runs_range() -> None:
     a = np.array([1.0, 2.0, 3.0])
     b = np.array([3.0, 2.0, 5.0, 9.0])  # longer: truncated to the shortest
-    mean, lo, hi = rf.band_over_runs([a, b])
+    c = np.array([1.5, 2.5, 3.5])
+    mean, lo, hi = rf.band_over_runs([a, b, c])
     assert mean.shape == (3,)
     for k in range(3):
-        ci = mean_ci([a[k], b[k]])
+        vals = [a[k], b[k], c[k]]
+        ci = mean_ci(vals)
         assert mean[k] == pytest.approx(ci.mean)
-        assert lo[k] == pytest.approx(ci.lo) and hi[k] == pytest.approx(ci.hi)
+        assert lo[k] == pytest.approx(max(ci.lo, min(vals)))
+        assert hi[k] == pytest.approx(min(ci.hi, max(vals)))
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    runs=st.lists(st.lists(st.floats(1e-4, 1e3), min_size=4, max_size=4), min_size=2, max_size=6)
+)
+def test_band_over_runs_never_leaves_the_data_range(runs: list[list[float]]) -> None:
+    _mean, lo, hi = rf.band_over_runs([np.array(r) for r in runs])
+    y = np.array(runs)
+    assert np.all(lo >= y.min(axis=0) - 1e-12) and np.all(hi <= y.max(axis=0) + 1e-12)
+    assert np.all(lo > 0)  # a log axis can show every band
 
 
 def test_identical_seeds_show_one_value_not_a_zero_width_interval() -> None:
@@ -194,8 +215,10 @@ def test_identical_seeds_show_one_value_not_a_zero_width_interval() -> None:
     shown = format_table(comparison_table(df)).iloc[0]
     assert shown["path RMSE [m]"] == "0.036 (all 3 seeds equal)"
     assert shown["NEES in 95% bounds"] == "0.39 (all 3 seeds equal)"
-    # timings do vary: they keep their interval (mean 1.1, s 0.1, t(0.975, 2) = 4.3027)
-    assert shown["filter time [s]"] == "1.100 [0.852, 1.348]"
+    # timings do vary: they keep their interval (a bootstrap: times are nonnegative, skewed)
+    boot = bootstrap_ci([1.0, 1.1, 1.2])
+    assert shown["filter time [s]"] == f"1.100 [{boot.lo:.3f}, {boot.hi:.3f}]"
+    assert 1.0 <= boot.lo < 1.1 < boot.hi <= 1.2
 
 
 def test_running_rmse_skips_missing_errors_and_primary_metric() -> None:

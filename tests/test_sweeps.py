@@ -16,7 +16,7 @@ import yaml
 
 from eval.report import REPORT_HTML, REPORT_MD, RESULTS_CSV, collect_runs
 from eval.results import is_complete, load_metrics
-from eval.stats import mean_ci
+from eval.stats import metric_interval
 from eval.sweep import SweepProgress, count_finished, progress_enabled, resume_status
 
 REPO = Path(__file__).resolve().parents[1]
@@ -81,7 +81,7 @@ def test_report_files_and_table_values(swept: Path) -> None:
         if "particles=10," in d.name and d.name.endswith("start=known")
     ]
     assert len(vals) == 3
-    ci = mean_ci(vals)
+    ci = metric_interval("path_rmse", vals)
     row = next(ln for ln in md.splitlines() if ln.startswith("| 1 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:8] == ["pf", "multinomial", "max_weight", "seed / seed", "10", "known", "3"]
@@ -92,12 +92,12 @@ def test_report_files_and_table_values(swept: Path) -> None:
         "python -m eval -m particles=10 start=known 'seed=range(3)' dataset=sim "
         "dataset.n_steps=300 output.plots=False" in md
     )
-    for fig in ("particles_vs_rmse", "best_trajectories", "running_rmse"):
+    for fig in ("particles_vs_rmse", "median_trajectories", "running_rmse", "diagnostics_pf"):
         png = swept / "report_figures" / f"ds1_{fig}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
         assert f"report_figures/ds1_{fig}.png" in md
     html = (swept / REPORT_HTML).read_text()
-    assert html.count('src="data:image/png;base64,') == 3
+    assert html.count('src="data:image/png;base64,') == 4
     assert "http://" not in html and "https://" not in html  # nothing to fetch
     assert "<table" in html and "Particles against path RMSE" in html
 
