@@ -31,13 +31,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from scipy.stats import chi2
 
+from eval.metrics import chi2_bounds
 from eval.results import RunResult
-from models.frames import rotation, wrap_angle
+from models.angles import wrap
+from models.frames import rotation
 
 #: Two-sided 95% bounds of a chi-square(2) variable (position NEES).
-NEES_LO, NEES_HI = float(chi2.ppf(0.025, 2)), float(chi2.ppf(0.975, 2))
+NEES_LO, NEES_HI = (float(b) for b in chi2_bounds(2))
 DIAGNOSTICS_FILE = "diagnostics.png"
 
 
@@ -64,7 +65,7 @@ def pose_errors(result: RunResult) -> np.ndarray | None:
     s = result.steps
     est = s[["x", "y", "yaw"]].to_numpy(dtype=np.float64)
     err = est - np.asarray(truth, dtype=np.float64)[:, :3]
-    err[:, 2] = wrap_angle(err[:, 2])
+    err[:, 2] = wrap(err[:, 2])
     return err
 
 
@@ -127,7 +128,7 @@ def _nis_panel(ax: Axes, t: np.ndarray, nis: np.ndarray, dof: np.ndarray) -> Non
             fontsize=8,
         )
     else:
-        lo, hi = chi2.ppf(0.025, dof[ok]), chi2.ppf(0.975, dof[ok])
+        lo, hi = chi2_bounds(dof[ok])
         inside = float(np.mean((nis[ok] >= lo) & (nis[ok] <= hi)))
         ax.plot(t[ok], nis[ok], ".", ms=2, color="tab:green", label=f"NIS ({inside:.0%} inside)")
         ax.plot(t[ok], lo, "-", color="tab:red", lw=0.6, drawstyle="steps-mid")

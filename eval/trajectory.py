@@ -30,9 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from datasets.atomic import atomic_write_text
-from models.frames import rotation, wrap_angle
-
-FloatArray = NDArray[np.float64]
+from models.angles import wrap
+from models.arrays import FloatArray
+from models.frames import rotation
 
 #: Header line of the TUM files (evo and the TUM tools skip lines starting with ``#``).
 TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
@@ -89,7 +89,7 @@ def relative_errors(
         d_e = np.einsum("nab,nb->na", r_e, e[j, :2] - e[i, :2])
         d_g = np.einsum("nab,nb->na", r_g, g[j, :2] - g[i, :2])
         trans[i] = np.linalg.norm(d_e - d_g, axis=1)
-        rot[i] = np.abs(wrap_angle((e[j, 2] - e[i, 2]) - (g[j, 2] - g[i, 2])))
+        rot[i] = np.abs(wrap((e[j, 2] - e[i, 2]) - (g[j, 2] - g[i, 2])))
     return trans, rot
 
 
@@ -123,7 +123,7 @@ class SE2:
         p = np.array(pose, dtype=np.float64, copy=True)
         r = rotation(self.theta)
         p[:, :2] = p[:, :2] @ r.T + self.t
-        p[:, 2] = wrap_angle(p[:, 2] + self.theta)
+        p[:, 2] = wrap(p[:, 2] + self.theta)
         return p
 
 
@@ -175,4 +175,4 @@ def read_tum(path: str | Path) -> tuple[FloatArray, FloatArray]:
     """Times ``(T,)`` and poses ``(T, 3)`` ``[x, y, yaw]`` of a planar TUM file."""
     rows = np.loadtxt(path, comments="#", ndmin=2)
     yaw = 2.0 * np.arctan2(rows[:, 6], rows[:, 7])
-    return rows[:, 0], np.column_stack([rows[:, 1], rows[:, 2], wrap_angle(yaw)])
+    return rows[:, 0], np.column_stack([rows[:, 1], rows[:, 2], wrap(yaw)])
