@@ -34,6 +34,8 @@ output:
   plots: true          # write trajectory.png and error.png
   diagnostics: true    # with plots: also diagnostics.png (errors ±2σ, NEES, NIS, ESS)
   tum: true            # write estimate.tum (and truth.tum) in the TUM format that evo reads
+  animation: false     # true: also belief.gif, the belief over time with truth and measurements
+  animation_every: 10  # steps between two frames of belief.gif
   snapshot_every: 50   # keep the belief every N steps for the trajectory plot
   progress: auto       # progress bar: auto (only on a terminal), true, false
   resume: true         # skip a run whose directory already holds a finished run of this config

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -266,18 +266,35 @@ def _prepare(estimator: Any) -> float:
     return float(prepare())
 
 
-def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
-    """Run one configuration and write its outputs into ``out_dir``."""
-    out = Path(out_dir)
-    t_start = time.perf_counter()
+@dataclass(frozen=True)
+class Executed:
+    """A finished filter run before anything is written: its result, the episode and the
+    filter's raw output (every snapshot, also those the saved result leaves out)."""
+
+    result: RunResult
+    episode: Episode
+    filter_result: FilterResult
+
+
+def execute(cfg: dict[str, Any], episode: Episode | None = None) -> Executed:
+    """Run one configuration in memory (no files): validate, build, filter, summarize.
+
+    ``episode``: the dataset already built from ``cfg["dataset"]`` (callers that run many
+    configurations on one dataset, such as the tuner, build it once)."""
     wiring.validate_config(cfg)  # names, ranges, memory: before any work
-    episode = wiring.build_dataset(cfg["dataset"])
+    if episode is None:
+        episode = wiring.build_dataset(cfg["dataset"])
     estimator = wiring.build_estimator(cfg, episode)
     prior = wiring.build_prior(cfg["start"], episode)
     rng = make_rng(cfg["seed"])
     output = cfg.get("output", {})
     jit_s = _prepare(estimator)
     bar, callback = _progress(episode.n_steps, output.get("progress", "auto"))
+    every = int(output.get("snapshot_every", 50))
+    anim_every = int(output.get("animation_every", 10)) if output.get("animation") else 0
+    if anim_every < 0:
+        raise wiring.ConfigError(f"output.animation_every must be >= 1, got {anim_every}")
+    snap_every = min(x for x in (every, anim_every) if x > 0) if every or anim_every else 0
 
     def on_step(k: int) -> None:
         interrupt.check()  # Ctrl-C stops the run even if a library swallowed it
@@ -293,7 +310,7 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
             measurements=episode.measurements,
             prior=prior,
             rng=rng,
-            snapshot_every=int(output.get("snapshot_every", 50)),
+            snapshot_every=snap_every,
             progress=on_step,
         )
     finally:
@@ -304,11 +321,26 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
     uses_compiled = getattr(estimator, "uses_compiled", None)
     m["pf_path"] = None if uses_compiled is None else ("compiled" if uses_compiled else "numpy")
     m["config"] = cfg
+    saved = fr
+    if snap_every != every:  # the saved belief keeps the snapshots of output.snapshot_every
+        last = fr.n_steps - 1
+        keep = {k: v for k, v in fr.snapshots.items() if every and (k % every == 0 or k == last)}
+        saved = replace(fr, snapshots=keep)
     result = RunResult(
         metrics=m,
         steps=steps,
-        arrays=belief_arrays(episode, fr, estimator.state_space.pose_indices),
+        arrays=belief_arrays(episode, saved, estimator.state_space.pose_indices),
     )
+    return Executed(result, episode, fr)
+
+
+def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
+    """Run one configuration and write its outputs into ``out_dir``."""
+    out = Path(out_dir)
+    t_start = time.perf_counter()
+    done = execute(cfg)
+    result, m = done.result, done.result.metrics
+    output = cfg.get("output", {})
     if output.get("plots", True):
         from eval.plots import plot_error, plot_trajectory
 
@@ -321,6 +353,11 @@ def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
             write_diagnostics(result, out / DIAGNOSTICS_FILE)
     if output.get("tum", True):
         write_tum_files(result, out)
+    if output.get("animation", False):
+        from eval.animation import ANIMATION_FILE, write_animation
+
+        out.mkdir(parents=True, exist_ok=True)
+        write_animation(done, out / ANIMATION_FILE, every=int(output.get("animation_every", 10)))
     m["wall_s"] = time.perf_counter() - t_start
     interrupt.check()
     save_run(result, out)

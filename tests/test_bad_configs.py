@@ -181,7 +181,11 @@ def test_bad_expected_path_in_sidecar_is_a_dataset_error(tmp_path: Path) -> None
         (["partcles=10"], "unknown config key 'partcles'; valid: dataset, estimator,"),
         (["dataset.pathh=x.csv"], "unknown config key 'dataset.pathh' (dataset=default)"),
         (["dataset=sim", "dataset.path=x"], "unknown config key 'dataset.path' (dataset=sim)"),
-        (["output.plot=false"], "unknown config key 'output.plot'; valid there: plots,"),
+        (
+            ["output.plot=false"],
+            "unknown config key 'output.plot'; valid there: animation, animation_every, "
+            "diagnostics, plots,",
+        ),
         (["particles=[1,"], "bad override"),
     ],
 )

@@ -4,30 +4,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
+from composed import SIM, config
 
 from eval import trajectory
 from eval.results import load_run
 from eval.runner import run
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def config(*overrides: str) -> dict[str, Any]:
-    with initialize_config_dir(str(REPO / "configs"), version_base="1.3"):
-        cfg = compose("config", overrides=list(overrides))
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    assert isinstance(plain, dict)
-    plain.pop("hydra", None)
-    return plain  # type: ignore[return-value]
-
-
-SIM = ("dataset=sim", "dataset.n_steps=300", "start=known", "output.progress=false")
 
 
 @pytest.fixture(scope="module")
