@@ -1,0 +1,678 @@
+"""``python -m eval.tune``: tune the noise on training datasets, judge it on held-out ones.
+
+Recommended use (docs/how-to/tuning.md)::
+
+    python -m eval.tune estimator=pf,ekf,ukf experiment=mrclam train=1,2,3 test=4,5
+
+For each estimator it
+
+1. **searches** the noise parameters declared for its models in ``configs/search/<group>/
+   <option>.yaml`` with Hydra's Optuna sweeper (TPE, ``trials`` trials, a fixed sampler seed),
+   each trial scored by :mod:`eval.tune_objective` on every training dataset and filter seed
+   (``seeds``): ``ate_rmse`` where the data have ground truth, else ``path_rmse`` with an
+   expected path, else the negative mean predictive log-likelihood (``objective=auto``);
+2. keeps the best trial, or the shipped defaults if no trial beat them on the training data;
+3. writes it as a preset, ``OUT/presets/experiment/tuned_<estimator>.yaml``, that reruns with
+   ``python -m eval --config-dir OUT/presets experiment=tuned_<estimator> ...``;
+4. runs the defaults and the tuned configuration on every **held-out** dataset (``test``) and
+   seed (``test_seeds``), saved as ordinary runs under ``OUT/heldout/``;
+
+then writes ``OUT/tune_report.md`` (default against tuned per estimator on the held-out data,
+paired over datasets and seeds; the ranking of the tuned estimators and whether it is
+significant) and the ordinary comparison report of the held-out runs
+(``OUT/heldout/report.md``, with diagnostics of each median seed).
+
+Own arguments (everything else is a ``python -m eval`` override, e.g. ``experiment=mrclam``):
+
+* ``estimator=pf,ekf,ukf``: the estimators to tune, one after the other;
+* ``train=1,2,3`` / ``test=4,5``: datasets, as values of ``dataset_key`` (default by dataset:
+  ``robot`` for ``mrclam``, ``seed`` for ``sim``, ``path`` for ``csv`` and ``e205``);
+  ``range(0,5)`` is accepted too;
+* ``seeds=0,1`` (filter seeds per training run), ``test_seeds=range(0,10)``;
+* ``trials=25``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
+* ``out=outputs/tune/<time>`` (an existing directory resumes: finished held-out runs are kept).
+
+Exit codes: 0 done; 2 bad input (unknown argument, no search space for the models, a dataset
+or config that does not load); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from models.errors import EstimationError
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+SEARCH_GROUPS = ("motion", "measurement")
+OWN_KEYS = (
+    "estimator",
+    "train",
+    "test",
+    "seeds",
+    "test_seeds",
+    "trials",
+    "objective",
+    "out",
+    "dataset_key",
+    "sampler_seed",
+)
+#: Which dataset key a bare ``train=``/``test=`` value sets, per dataset.
+DATASET_KEYS = {"mrclam": "robot", "sim": "seed", "csv": "path", "e205": "path"}
+TUNE_REPORT = "tune_report.md"
+
+
+class TuneError(EstimationError):
+    """Bad tuning arguments (exit code 2)."""
+
+
+@dataclass
+class TuneArgs:
+    estimators: list[str]
+    train: list[str]
+    test: list[str]
+    seeds: list[int] = field(default_factory=lambda: [0, 1])
+    test_seeds: list[int] = field(default_factory=lambda: list(range(10)))
+    trials: int = 25
+    objective: str = "auto"
+    out: Path | None = None
+    dataset_key: str | None = None
+    sampler_seed: int = 0
+    overrides: list[str] = field(default_factory=list)
+
+
+def parse_list(text: str) -> list[str]:
+    """``"1,2,3"`` -> ``["1", "2", "3"]``; ``"range(0,5)"`` / ``"range(5)"`` -> ``0..4``."""
+    t = text.strip().strip("[]")
+    if t.startswith("range(") and t.endswith(")"):
+        try:
+            bounds = [int(x) for x in t[6:-1].split(",")]
+            return [str(i) for i in range(*bounds)]
+        except (TypeError, ValueError) as exc:
+            raise TuneError(f"bad range: {text!r}") from exc
+    return [x.strip() for x in t.split(",") if x.strip()]
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        vals = [int(x) for x in parse_list(text)]
+    except ValueError as exc:
+        raise TuneError(f"{what} must be integers, got {text!r}") from exc
+    if not vals or any(v < 0 for v in vals):
+        raise TuneError(f"{what} must list integers >= 0, got {text!r}")
+    return vals
+
+
+def parse_args(argv: Sequence[str]) -> TuneArgs:
+    """Split ``argv`` into the tuner's own ``key=value`` arguments and eval overrides."""
+    own: dict[str, str] = {}
+    rest: list[str] = []
+    for arg in argv:
+        key, sep, val = arg.partition("=")
+        if sep and key in OWN_KEYS:
+            own[key] = val
+        elif arg in ("-h", "--help"):
+            print(__doc__)
+            raise SystemExit(0)
+        else:
+            rest.append(arg)
+    for need in ("train", "test"):
+        if not own.get(need):
+            raise TuneError(f"{need}= is required (e.g. train=1,2,3 test=4,5)")
+    a = TuneArgs(
+        estimators=parse_list(own.get("estimator", "pf,ekf,ukf")),
+        train=parse_list(own["train"]),
+        test=parse_list(own["test"]),
+        overrides=rest,
+    )
+    if "seeds" in own:
+        a.seeds = _ints(own["seeds"], "seeds")
+    if "test_seeds" in own:
+        a.test_seeds = _ints(own["test_seeds"], "test_seeds")
+    if "trials" in own:
+        a.trials = _ints(own["trials"], "trials")[0]
+        if a.trials < 1:
+            raise TuneError("trials must be >= 1")
+    if "sampler_seed" in own:
+        a.sampler_seed = _ints(own["sampler_seed"], "sampler_seed")[0]
+    a.objective = own.get("objective", "auto")
+    if a.objective not in ("auto", "ate_rmse", "path_rmse", "nll"):
+        raise TuneError(f"objective must be auto, ate_rmse, path_rmse or nll, got {a.objective!r}")
+    a.dataset_key = own.get("dataset_key")
+    if own.get("out"):
+        a.out = Path(own["out"])
+    if set(a.train) & set(a.test):
+        raise TuneError(f"train and test share datasets: {sorted(set(a.train) & set(a.test))}")
+    return a
+
+
+# -- configs --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Composed:
+    cfg: dict[str, Any]
+    choices: dict[str, str]
+    overrides: list[str]
+
+
+def compose(overrides: Sequence[str]) -> Composed:
+    """The resolved config of ``python -m eval OVERRIDES`` and its group choices."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from eval.overrides import check_overrides
+
+    check_overrides(list(overrides))
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        try:
+            cfg = hydra_compose("config", overrides=list(overrides), return_hydra_config=True)
+        except Exception as exc:  # hydra's composition errors: one line, exit 2
+            raise TuneError(f"config: {str(exc).splitlines()[0]}") from exc
+        choices = {
+            str(k): str(v)
+            for k, v in cfg.hydra.runtime.choices.items()
+            if v is not None and not str(k).startswith("hydra")
+        }
+        task = [str(o) for o in cfg.hydra.overrides.task]
+        OmegaConf.set_struct(cfg, False)
+        cfg.pop("hydra")
+        try:
+            plain = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+        except Exception as exc:  # a missing value (dataset.path=???) or interpolation
+            raise TuneError(f"config: {str(exc).splitlines()[0]}") from exc
+    assert isinstance(plain, dict) and task == list(overrides)
+    return Composed(plain, choices, list(overrides))  # type: ignore[arg-type]
+
+
+def search_space(choices: dict[str, str]) -> dict[str, str]:
+    """``{config key: Optuna sweeper expression}`` declared for the chosen models."""
+    space: dict[str, str] = {}
+    for group in SEARCH_GROUPS:
+        path = CONFIG_DIR / "search" / group / f"{choices.get(group)}.yaml"
+        if path.is_file():
+            doc = yaml.safe_load(path.read_text()) or {}
+            space.update({str(k): str(v) for k, v in doc.items()})
+    return space
+
+
+def search_files(choices: dict[str, str]) -> list[str]:
+    """The ``+search/<group>=<option>`` overrides that load the chosen models' search spaces."""
+    return [
+        f"+search/{g}={choices[g]}"
+        for g in SEARCH_GROUPS
+        if (CONFIG_DIR / "search" / g / f"{choices.get(g)}.yaml").is_file()
+    ]
+
+
+def dataset_entries(values: list[str], key: str) -> list[dict[str, Any]]:
+    """``["1", "2"]`` -> ``[{key: 1}, {key: 2}]`` (numbers as numbers)."""
+    out = []
+    for v in values:
+        val: Any = int(v) if v.lstrip("-").isdigit() else v
+        out.append({key: val})
+    return out
+
+
+def set_key(cfg: dict[str, Any], dotted: str, value: Any) -> dict[str, Any]:
+    """A copy of ``cfg`` with ``a.b.c`` set to ``value`` (nested dicts copied on the way)."""
+    parts = dotted.split(".")
+    out = dict(cfg)
+    node = out
+    for p in parts[:-1]:
+        node[p] = dict(node.get(p) or {})
+        node = node[p]
+    node[parts[-1]] = value
+    return out
+
+
+def get_key(cfg: dict[str, Any], dotted: str) -> Any:
+    node: Any = cfg
+    for p in dotted.split("."):
+        node = node[p]
+    return node
+
+
+def _hydra_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    return "'" + str(v).replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _hydra_list(entries: list[dict[str, Any]]) -> str:
+    return (
+        "["
+        + ",".join(
+            "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in e.items()) + "}" for e in entries
+        )
+        + "]"
+    )
+
+
+# -- the search -----------------------------------------------------------------------------------
+
+
+def search_command(
+    overrides: list[str],
+    choices: dict[str, str],
+    train: list[dict[str, Any]],
+    seeds: list[int],
+    objective: str,
+    trials: int,
+    sampler_seed: int,
+    sweep_dir: Path,
+) -> list[str]:
+    """The Optuna-sweeper command of one estimator's search (also shown in the report)."""
+    return [
+        sys.executable,
+        "-m",
+        "eval.tune_objective",
+        "-m",
+        "hydra/sweeper=optuna",
+        "hydra.sweeper.direction=minimize",
+        f"hydra.sweeper.n_trials={trials}",
+        f"hydra.sweeper.sampler.seed={sampler_seed}",
+        "hydra.sweeper.study_name=tune",
+        f"hydra.sweep.dir={sweep_dir}",
+        "hydra.sweep.subdir=trial_${hydra.job.num}",
+        "hydra.callbacks.sweep.report=false",
+        "output.progress=false",
+        *search_files(choices),
+        f"+tune.train={_hydra_list(train)}",
+        f"+tune.seeds=[{','.join(str(s) for s in seeds)}]",
+        f"+tune.objective={objective}",
+        *overrides,
+    ]
+
+
+def run_search(cmd: list[str], sweep_dir: Path) -> dict[str, Any]:
+    """Run the sweeper; its ``optimization_results.yaml`` (best params and value)."""
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(CONFIG_DIR.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    }
+    with open(sweep_dir / "search.log", "w") as log:
+        proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
+    results = sweep_dir / "optimization_results.yaml"
+    if proc.returncode != 0 or not results.is_file():
+        tail = (sweep_dir / "search.log").read_text().strip().splitlines()[-1:] or ["?"]
+        raise TuneError(f"search failed (exit {proc.returncode}): {tail[0]}; see {sweep_dir}")
+    data = yaml.safe_load(results.read_text())
+    return {"best_params": dict(data["best_params"]), "best_value": float(data["best_value"])}
+
+
+def trial_values(sweep_dir: Path) -> list[float]:
+    """The mean objective of every finished trial, in trial order."""
+    vals = []
+    for d in sorted(sweep_dir.glob("trial_*"), key=lambda p: int(p.name.split("_")[1])):
+        f = d / "objective.json"
+        if f.is_file():
+            vals.append(float(json.loads(f.read_text())["mean"]))
+    return vals
+
+
+def choose_objective(requested: str, cfg: dict[str, Any], entry: dict[str, Any]) -> str:
+    """``auto``: ``ate_rmse`` with ground truth, else ``path_rmse`` with an expected path,
+    else ``nll``; from the first training dataset."""
+    if requested != "auto":
+        return requested
+    from eval import wiring
+    from eval.tune_objective import merged_dataset
+
+    ep = wiring.build_dataset(merged_dataset(cfg["dataset"], entry))
+    if ep.has_truth:
+        return "ate_rmse"
+    if ep.scenario.expected_path is not None:
+        return "path_rmse"
+    return "nll"
+
+
+# -- presets and held-out runs -------------------------------------------------------------------
+
+
+def write_preset(
+    path: Path, cfg: dict[str, Any], choices: dict[str, str], params: dict[str, Any], header: str
+) -> None:
+    """An experiment overlay holding the whole tuned configuration (every group's values)."""
+    from datasets.atomic import atomic_write_text
+
+    body: dict[str, Any] = {
+        "defaults": [
+            {f"override /{g}": choices[g]}
+            for g in choices
+            if g not in ("experiment",) and "/" not in g
+        ]
+    }
+    tuned = cfg
+    for k, v in params.items():
+        tuned = set_key(tuned, k, v)
+    for k, v in tuned.items():
+        if k not in ("seed", "output", "tune"):
+            body[k] = v
+    text = "# @package _global_\n" + "".join(f"# {ln}\n" for ln in header.splitlines())
+    atomic_write_text(path, text + yaml.safe_dump(body, sort_keys=False))
+
+
+def heldout_runs(
+    label: str,
+    cfg: dict[str, Any],
+    params: dict[str, Any],
+    base_overrides: list[str],
+    test: list[dict[str, Any]],
+    seeds: list[int],
+    out: Path,
+) -> int:
+    """Run ``cfg`` with ``params`` on every held-out dataset and seed; returns runs made
+    (finished runs of the same config are kept)."""
+    from datasets.atomic import atomic_write_text
+    from eval.runner import run
+    from eval.sweep import resume_status
+    from eval.tune_objective import merged_dataset
+
+    made = 0
+    base = cfg
+    for k, v in params.items():
+        base = set_key(base, k, v)
+    for i, entry in enumerate(test):
+        for s in seeds:
+            run_dir = out / label / f"test{i}_seed{s}"
+            run_cfg = {
+                **base,
+                "dataset": merged_dataset(base["dataset"], entry),
+                "seed": int(s),
+                "output": {**base.get("output", {}), "plots": False, "progress": False},
+            }
+            if resume_status(run_dir, run_cfg).skip:
+                continue
+            ovs = [
+                *base_overrides,
+                *(f"{k}={_hydra_value(v)}" for k, v in params.items()),
+                *(f"dataset.{k}={_hydra_value(v)}" for k, v in entry.items()),
+                f"seed={s}",
+            ]
+            (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+            atomic_write_text(run_dir / ".hydra" / "overrides.yaml", yaml.safe_dump(ovs))
+            run(run_cfg, run_dir)
+            made += 1
+    return made
+
+
+# -- the report -----------------------------------------------------------------------------------
+
+
+@dataclass
+class EstimatorResult:
+    estimator: str
+    objective: str
+    space: dict[str, str]
+    defaults: dict[str, Any]
+    best: dict[str, Any]
+    train_default: float
+    train_best: float
+    kept_default: bool
+    trials: list[float]
+    command: list[str]
+    preset: Path
+    search_s: float
+    heldout_s: float
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs, total_s: float):
+    """``tune_report.md``: default against tuned on the held-out runs, and the ranking."""
+    import pandas as pd
+
+    from datasets.atomic import atomic_write_text
+    from eval.report import Doc, collect_runs, format_table
+    from eval.stats import comparison_rows, metric_interval, ranking, verdict
+
+    col = collect_runs(out / "heldout")
+    runs = col.runs
+    runs["label"] = [str(d).split("/")[0] for d in runs["run_dir"]]
+    objective = results[0].objective if results else "ate_rmse"
+    metric = {"nll": "mean_log_likelihood_per_row"}.get(objective, objective)
+    name = {"ate_rmse": "ATE RMSE", "path_rmse": "path RMSE"}.get(metric, metric)
+    doc = Doc(title=f"Tuning report: {out.name}")
+    when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    doc.para(
+        f"Written {when}. Training datasets `{', '.join(args.train)}`, held-out datasets "
+        f"`{', '.join(args.test)}` (by `{args.dataset_key}`); {args.trials} Optuna (TPE) trials "
+        f"per estimator, each scored as the mean {objective} over the training datasets and "
+        f"filter seeds {args.seeds}; held-out seeds {args.test_seeds}. Wall time "
+        f"{total_s:.0f} s in all. Common overrides: `{' '.join(args.overrides) or '(none)'}`."
+    )
+    summary = []
+    for r in results:
+        sub = runs[runs["label"].str.startswith(f"{r.estimator}-")]
+        cells: dict[str, Any] = {"estimator": r.estimator}
+        vals = {}
+        for lab in ("default", "tuned"):
+            v = pd.to_numeric(sub[sub["label"] == f"{r.estimator}-{lab}"][metric], errors="coerce")
+            ci = metric_interval(metric, v.tolist())
+            vals[lab] = ci
+            cells[f"held-out {name}, {lab}"] = (
+                f"{ci.mean:.4f} [{ci.lo:.4f}, {ci.hi:.4f}]"
+                if math.isfinite(ci.lo)
+                else f"{ci.mean:.4f}"
+            )
+        ok = vals["tuned"].mean <= vals["default"].mean
+        cells["tuned ≤ default"] = "yes" if ok else "NO"
+        cells[f"train {objective}: default → tuned"] = (
+            f"{r.train_default:.4f} → {r.train_best:.4f}"
+            + (" (defaults kept)" if r.kept_default else "")
+        )
+        cells["search / held-out [s]"] = f"{r.search_s:.0f} / {r.heldout_s:.0f}"
+        summary.append(cells)
+    doc.heading("Default against tuned, held-out data")
+    doc.table(pd.DataFrame(summary))
+    doc.para(
+        "Means over held-out datasets and seeds with their 95% intervals (bootstrap for "
+        "errors); the paired tests below match every tuned run with the default run of the "
+        "same dataset and seed."
+    )
+    for r in results:
+        sub = runs[runs["label"].str.startswith(f"{r.estimator}-")].copy()
+        sub["group"] = sub["label"].str.removeprefix(f"{r.estimator}-")
+        doc.heading(f"{r.estimator}", 3)
+        for key, mname, unit in (
+            (metric, name, "m"),
+            ("heading_rmse", "heading RMSE", "rad"),
+            ("rpe_dist_trans_rmse", "RPE per window (translation)", "m"),
+            ("nees_in_bounds", "NEES in bounds (not lower-is-better: 0.95 is ideal)", ""),
+        ):
+            if key not in sub or pd.to_numeric(sub[key], errors="coerce").notna().sum() == 0:
+                continue
+            if key == "nees_in_bounds":
+                parts = []
+                for lab in ("default", "tuned"):
+                    s = sub[sub["group"] == lab]
+                    ci = metric_interval(key, s[key].tolist(), s.get("nees_steps"))
+                    parts.append(f"{lab} {ci.mean:.2f} [{ci.lo:.2f}, {ci.hi:.2f}]")
+                doc.para(f"NEES in 95% bounds (0.95 when consistent): {'; '.join(parts)}.")
+                continue
+            _s, cmp = ranking(sub, "group", key, mname)
+            for _, row in cmp.iterrows():
+                doc.para(verdict(row, mname, unit))
+        changed = {k: (r.defaults.get(k), r.best.get(k)) for k in r.space}
+        doc.code(
+            "\n".join(
+                f"{k}: {_fmt(a)} -> {_fmt(b)}   # searched {r.space[k]}"
+                for k, (a, b) in changed.items()
+            ),
+            "yaml",
+        )
+        doc.para(
+            f"Preset: `{r.preset}`; rerun it with `python -m eval --config-dir "
+            f"{r.preset.parent.parent} experiment={r.preset.stem}` (plus a dataset choice such "
+            "as `dataset.robot=4`). The search: "
+            f"`{' '.join(shlex.quote(c) for c in r.command[1:])}`."
+        )
+        best_so_far = [min(r.trials[: i + 1]) for i in range(len(r.trials))]
+        if best_so_far:
+            doc.para(
+                "Best training objective after 1, 5, 10, ... trials: "
+                + ", ".join(
+                    f"{best_so_far[i]:.4f}"
+                    for i in range(len(best_so_far))
+                    if i in (0, 4) or (i + 1) % 10 == 0 or i == len(best_so_far) - 1
+                )
+                + "."
+            )
+    tuned = runs[runs["label"].str.endswith("-tuned")].copy()
+    default = runs[runs["label"].str.endswith("-default")].copy()
+    doc.heading("Ranking of the estimators on the held-out data")
+    for what, sub in (("tuned", tuned), ("default", default)):
+        if sub["estimator"].nunique() < 2:
+            continue
+        sentence, cmp = ranking(sub, "estimator", metric, name)
+        doc.para(f"With {what} parameters: {sentence}")
+        doc.table(pd.DataFrame(comparison_rows(cmp, name, "m")))
+    doc.heading("Held-out comparison table")
+    from eval.report import comparison_table
+
+    for _ds, g in runs.groupby("dataset_id", sort=False):
+        doc.para(f"Dataset `{g['dataset'].iloc[0]}`:")
+        doc.table(format_table(comparison_table(g)))
+    path = out / TUNE_REPORT
+    atomic_write_text(path, doc.to_markdown())
+    return path
+
+
+# -- main -----------------------------------------------------------------------------------------
+
+
+def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
+    """Search, preset and held-out runs of one estimator."""
+    from eval.tune_objective import evaluate
+
+    base = compose([*args.overrides, f"estimator={estimator}"])
+    space = search_space(base.choices)
+    if not space:
+        raise TuneError(
+            f"no search space for motion={base.choices.get('motion')} and "
+            f"measurement={base.choices.get('measurement')} (configs/search/<group>/<option>.yaml)"
+        )
+    ds_name = str(base.cfg["dataset"].get("name"))
+    key = args.dataset_key or DATASET_KEYS.get(ds_name)
+    if key is None:
+        raise TuneError(f"say which dataset key train=/test= set: dataset_key=... ({ds_name})")
+    args.dataset_key = key
+    train = dataset_entries(args.train, key)
+    test = dataset_entries(args.test, key)
+    objective = choose_objective(args.objective, base.cfg, train[0])
+    t0 = time.perf_counter()
+    cmd = search_command(
+        [*args.overrides, f"estimator={estimator}"],
+        base.choices,
+        train,
+        args.seeds,
+        objective,
+        args.trials,
+        args.sampler_seed,
+        out / estimator / "search",
+    )
+    found = run_search(cmd, out / estimator / "search")
+    quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
+    train_default, _ = evaluate(quiet, train, args.seeds, objective)
+    kept_default = not found["best_value"] < train_default
+    best = {} if kept_default else found["best_params"]
+    defaults = {k: get_key(base.cfg, k) for k in space}
+    search_s = time.perf_counter() - t0
+    preset = out / "presets" / "experiment" / f"tuned_{estimator}.yaml"
+    header = (
+        f"{estimator} tuned by python -m eval.tune on {key} {', '.join(args.train)} "
+        f"({objective}: default {train_default:.4f}, tuned "
+        f"{min(train_default, found['best_value']):.4f}).\n"
+        f"Rerun: python -m eval --config-dir {preset.parent.parent} experiment={preset.stem}"
+    )
+    write_preset(preset, base.cfg, base.choices, best, header)
+    t1 = time.perf_counter()
+    heldout_runs(
+        f"{estimator}-default",
+        base.cfg,
+        {},
+        base.overrides,
+        test,
+        args.test_seeds,
+        out / "heldout",
+    )
+    heldout_runs(
+        f"{estimator}-tuned",
+        base.cfg,
+        best,
+        base.overrides,
+        test,
+        args.test_seeds,
+        out / "heldout",
+    )
+    return EstimatorResult(
+        estimator=estimator,
+        objective=objective,
+        space=space,
+        defaults=defaults,
+        best={**defaults, **best},
+        train_default=train_default,
+        train_best=min(train_default, found["best_value"]),
+        kept_default=kept_default,
+        trials=trial_values(out / estimator / "search"),
+        command=cmd,
+        preset=preset,
+        search_s=search_s,
+        heldout_s=time.perf_counter() - t1,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    t0 = time.perf_counter()
+    try:
+        args = parse_args(argv)
+        stamp = _dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+        out = args.out or Path("outputs") / "tune" / stamp
+        out.mkdir(parents=True, exist_ok=True)
+        results = []
+        for est in args.estimators:
+            print(f"tuning {est} ({args.trials} trials)...", flush=True)
+            r = tune_one(est, args, out)
+            print(
+                f"  {est}: train {r.objective} {r.train_default:.4f} -> {r.train_best:.4f}; "
+                f"search {r.search_s:.0f} s, held-out {r.heldout_s:.0f} s; preset {r.preset}",
+                flush=True,
+            )
+            results.append(r)
+        from eval.report import write_report
+
+        write_report(out / "heldout")
+        path = write_tune_report(out, results, args, time.perf_counter() - t0)
+    except EstimationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    print(f"tuning report: {path}\n  held-out runs: {out / 'heldout' / 'report.md'}")
+    print(f"  wall time {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
