@@ -334,11 +334,15 @@ def execute(cfg: dict[str, Any], episode: Episode | None = None) -> Executed:
     return Executed(result, episode, fr)
 
 
-def run(cfg: dict[str, Any], out_dir: str | Path) -> RunResult:
-    """Run one configuration and write its outputs into ``out_dir``."""
+def run(cfg: dict[str, Any], out_dir: str | Path, *, episode: Episode | None = None) -> RunResult:
+    """Run one configuration and write its outputs into ``out_dir``.
+
+    ``episode``: the dataset ``cfg["dataset"]`` describes, already loaded (the runs of a batch
+    share it); None loads it.
+    """
     out = Path(out_dir)
     t_start = time.perf_counter()
-    done = execute(cfg)
+    done = execute(cfg, episode)
     result, m = done.result, done.result.metrics
     output = cfg.get("output", {})
     if output.get("plots", True):

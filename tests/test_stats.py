@@ -144,7 +144,7 @@ def test_compare_groups_pairs_by_dataset_and_seed_and_says_who_wins() -> None:
     assert (row["a"], row["b"], row["n"]) == ("pf", "ekf", 16)
     assert row["median_diff"] == pytest.approx(np.median(0.10 + 0.01 * np.arange(8) - 0.30))
     text = es.verdict(row, "ATE RMSE", "m")
-    assert text.startswith("pf is better than ekf on ATE RMSE, very strong evidence")
+    assert text.startswith("pf is better than ekf on ATE RMSE (very strong evidence")
 
 
 def test_deterministic_filters_count_each_dataset_once() -> None:
