@@ -1,4 +1,4 @@
-# Config of `python -m eval.grade` (the grading harness; see README, "Grading").
+# Config of `python -m eval.grade`, the grading harness.
 # Student:    python -m eval.grade submission=my_filter.py
 # Instructor: python -m eval.grade submissions=DIR rubric=RUBRIC [hydra/launcher=joblib]
 submission: null     # one submission: a .py file or a folder with __init__.py
@@ -9,6 +9,10 @@ out: null            # output folder; null: outputs/grading/<time> (set by the c
 child_user: null     # run submissions as this user (e.g. nobody; the grader must be root)
 regrade: changed     # class: skip students whose submission, rubric and project are unchanged; all: regrade everyone
 student_index: null  # internal: which student a job of the class sweep grades
+
+defaults:
+  - override hydra/help: grade
+  - _self_
 
 hydra:
   run:
