@@ -64,6 +64,7 @@ nav:
       - Run the real datasets: how-to/real-datasets.md
       - Run large sweeps (resume, SLURM): how-to/sweeps.md
       - Grade a class (rubrics, Gradescope): how-to/grading.md
+      - Tune the noise on training data: how-to/tuning.md
   - Reference:
       - Command-line apps: reference/apps.md
       - Configuration: reference/configs.md
@@ -81,6 +82,7 @@ nav:
       - Models and frames: explanation/models-and-frames.md
       - Where the report's equations are wrong: explanation/report-errata.md
       - Filter consistency (NEES, NIS): explanation/consistency.md
+      - Metrics and statistics (RPE, intervals, paired tests): explanation/statistics.md
       - Robustness: explanation/robustness.md
       - Why the compiled path is fast: explanation/compiled.md
       - The grader's threat model: explanation/grader-threat-model.md
