@@ -84,6 +84,7 @@ nav:
       - Filter consistency (NEES, NIS): explanation/consistency.md
       - Metrics and statistics (RPE, intervals, paired tests): explanation/statistics.md
       - Robustness: explanation/robustness.md
+      - A particle filter that does not lose the robot: explanation/pf-robustness.md
       - Why the compiled path is fast: explanation/compiled.md
       - The grader's threat model: explanation/grader-threat-model.md
   - Results:
