@@ -57,20 +57,26 @@ def copy_project(dest: Path, *, skip: Callable[[Path], bool] = lambda p: False) 
 
 
 def portable_rubric(
-    rubric: Rubric, dest: Path, data_dir: str = "data", tests: Sequence[Any] | None = None
+    rubric: Rubric,
+    dest: Path,
+    data_dir: str = "data",
+    tests: Sequence[Any] | None = None,
+    drop_keys: Sequence[str] = (),
 ) -> dict[str, Any]:
     """A rubric document for ``dest/rubric.yaml`` whose data files are copied under
-    ``dest/data_dir`` (paths relative to the rubric), with only ``tests`` (default: all)."""
+    ``dest/data_dir`` (paths relative to the rubric), with only ``tests`` (default: all) and
+    without the test keys ``drop_keys``."""
     if rubric.path is None or not rubric.path.is_file():
         raise GradingError("a rubric file is needed to package it")
     doc = yaml.safe_load(rubric.path.read_text(encoding="utf-8"))
     raw_tests = doc.get("tests", [])
     keep = list(rubric.tests if tests is None else tests)
     defaults = dict(doc.get("defaults", {}) or {})
-    defaults.pop("dataset", None)
+    for key in ("dataset", *drop_keys):
+        defaults.pop(key, None)
     out_tests = []
     for spec in keep:
-        raw = dict(raw_tests[spec.number - 1])
+        raw = {k: v for k, v in raw_tests[spec.number - 1].items() if k not in drop_keys}
         dataset = dict(spec.dataset)
         for key in ("path", "root"):
             value = dataset.get(key)
