@@ -31,6 +31,8 @@ from eval.grading.rubric import REPO_ROOT, load_rubric
 
 STARTER = REPO_ROOT / "templates" / "starter.py"
 PUBLIC_RUBRIC = "public_rubric.yaml"
+#: Rubric keys a kit's public rubric leaves out (they need the reference solution).
+KIT_DROPPED_KEYS = ("cpu_budget",)
 
 STUDENT_MD = """# {name}: student kit
 
@@ -84,7 +86,9 @@ def build_kit(rubric_name: str, out: Path) -> list[Path]:
     with tempfile.TemporaryDirectory(prefix="pfc-kit-") as tmp:
         stage = Path(tmp) / "kit"
         copy_project(stage / "pfcompare", skip=skip)
-        doc = portable_rubric(rubric, stage, tests=public.tests)
+        # A CPU budget is a multiple of the reference solution's time, and the kit has no
+        # reference: the public rubric leaves budgets out (a local run is advisory anyway).
+        doc = portable_rubric(rubric, stage, tests=public.tests, drop_keys=KIT_DROPPED_KEYS)
         doc["name"] = f"{rubric.name}-public"
         doc["description"] = f"The public tests of rubric {rubric.name}."
         text = yaml.safe_dump(doc, sort_keys=False)
