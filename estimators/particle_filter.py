@@ -190,6 +190,8 @@ class ParticleFilter:
         steps with a measurement, with exact weights (:mod:`estimators.proposal`). ``None``:
         the bootstrap proposal. Not combined with ``tempering``.
 
+    Notes
+    -----
     These techniques run on the numpy path (a filter using any of them never takes the
     compiled path); all default to off, which is the report's filter.
     """
