@@ -22,8 +22,9 @@ from eval.sweeper import PlannedRun, Planner, check_launched
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["dataset=sim", "dataset.n_steps=300", "output.plots=false"]
-#: Metrics that are timings (differ between any two runs) or where the run happened.
-TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s"}
+#: Metrics that are timings (differ between any two runs), and file sizes (steps.csv has the
+#: time of each step).
+TIMING = {"runtime_s", "step_time_mean_ms", "step_time_max_ms", "jit_s", "wall_s", "files"}
 
 
 def run_py(*args: str, cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess[str]:
@@ -85,6 +86,17 @@ def test_planner_configs_and_dirs_equal_full_composition(tmp_path: Path) -> None
             assert plan.config == task_config(full), job
             assert plan.out_dir == tmp_path / str(full.hydra.sweep.subdir), job
             assert not plan.finished
+        # a config with an interpolation takes the general path (a copy of Hydra's config,
+        # Hydra's own override code, then resolving): the interpolation follows the seed
+        grid2 = ["+tag=${seed}", "seed=0,3", "particles=10,20", "start=known"]
+        planner2 = Planner(loader, master)
+        plans2 = planner2.plan(_jobs(grid2))
+        assert planner2.compositions == 1
+        for job, plan in zip(_jobs(grid2), plans2, strict=True):
+            full = loader.load_sweep_config(master, job)
+            assert plan.config == task_config(full), job
+            assert plan.out_dir == tmp_path / str(full.hydra.sweep.subdir), job
+        assert [p.config["tag"] for p in plans2] == [0, 0, 3, 3]
     # the values are Hydra's parsed values (ints stay ints, null is None)
     assert {type(p.config["particles"]) for p in plans} == {int}
     assert {p.config["resample_threshold"] for p in plans} == {None, 0.5}
@@ -257,3 +269,14 @@ def test_batch_records_a_failure_and_goes_on(tmp_path: Path) -> None:
     ]
     paths = write_report(tmp_path)
     assert paths.n_runs == 2 and "## Failed runs" in paths.markdown.read_text()
+
+
+def test_bad_runs_per_job_is_one_line_exit_2(tmp_path: Path) -> None:
+    for bad in ("0", "-3", "many"):
+        proc = sweep(tmp_path / "s", "particles=10", f"hydra.sweeper.runs_per_job={bad}", *SMALL,
+                     cwd=tmp_path)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.strip() == (
+            f"error: hydra.sweeper.runs_per_job must be an integer >= 1, got {bad!r}"
+        )
+    assert not (tmp_path / "s").exists()
