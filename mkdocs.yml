@@ -63,6 +63,7 @@ nav:
       - Add a dataset adapter: how-to/dataset-adapter.md
       - Run the real datasets: how-to/real-datasets.md
       - Run large sweeps (resume, SLURM): how-to/sweeps.md
+      - Tune a filter: how-to/tuning.md
       - Grade a class (rubrics, Gradescope): how-to/grading.md
       - Tune the noise on training data: how-to/tuning.md
   - Reference:
@@ -82,6 +83,7 @@ nav:
       - Models and frames: explanation/models-and-frames.md
       - Where the report's equations are wrong: explanation/report-errata.md
       - Filter consistency (NEES, NIS): explanation/consistency.md
+      - Metrics and statistics: explanation/statistics.md
       - Metrics and statistics (RPE, intervals, paired tests): explanation/statistics.md
       - Robustness: explanation/robustness.md
       - Particle filter robustness techniques: explanation/pf-robustness.md
