@@ -129,7 +129,8 @@ def run(
     plain = copy.deepcopy(plain)
     output = plain.setdefault("output", {})
     output["progress"] = bool(progress)
-    result, fr = execute(plain)
+    done = execute(plain)
+    result, fr = done.result, done.filter_result
     metrics = {k: v for k, v in result.metrics.items() if k != "config"}
     return RunOutput(
         metrics=metrics,

@@ -42,6 +42,7 @@ OUR_KEYS = (
     "out",
     "student_index",
     "child_user",
+    "sandbox",
     "regrade",
 )
 #: Options that decide where and whom to grade, not how: not part of a grading key.
@@ -89,6 +90,7 @@ def grade_job(cfg: DictConfig) -> float:
     rubric = load_rubric(str(plain["rubric"]))
     out = Path(str(plain["out"]))
     user = plain.get("child_user") or None
+    sandbox = str(plain.get("sandbox") or "auto")
     index = plain.get("student_index")
     if index is None:
         visible = _truthy(plain.get("visible_only"))
@@ -105,6 +107,7 @@ def grade_job(cfg: DictConfig) -> float:
             problem_status=prep.status,
             notes=prep.notes,
             child_user=user,
+            sandbox=sandbox,
         )
         from eval.grading.gradescope import summary_text
 
@@ -128,6 +131,7 @@ def grade_job(cfg: DictConfig) -> float:
             problem_status=prep.status,
             notes=prep.notes,
             child_user=user,
+            sandbox=sandbox,
         )
     except Exception as exc:  # a harness bug must not cost the other students their grades
         result = grade_submission(
@@ -136,6 +140,7 @@ def grade_job(cfg: DictConfig) -> float:
             target,
             student=sid,
             problem=f"internal grading error ({type(exc).__name__}: {exc}); tell the instructor",
+            sandbox=sandbox,
         )
     else:
         key = regrade.planned_key(out, sid)
@@ -143,6 +148,17 @@ def grade_job(cfg: DictConfig) -> float:
             regrade.write_key(target, key)
     print(f"{sid}: {result.score:g} / {result.max_score:g}")
     return result.score
+
+
+def _calibrate(rubric: Any, sandbox: str) -> None:
+    """Measure the reference's CPU time for the tests with a ``cpu_budget`` now (once per
+    machine: cached), before any student runs, so parallel jobs all find it cached."""
+    from eval.grading.budget import calibrate, is_calibrated
+
+    if any(t.cpu_budget is not None for t in rubric.tests):
+        if not is_calibrated(rubric, sandbox):
+            print("calibrating CPU budgets with the reference solution ...", file=sys.stderr)
+        calibrate(rubric, sandbox)
 
 
 def _grading_options(args: list[str]) -> dict[str, str]:
@@ -161,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     from eval.grading import GradingError, regrade
     from eval.grading.grader import check_child_user, check_rubric
     from eval.grading.intake import list_students
+    from eval.grading.isolation import resolve_sandbox
     from eval.grading.rubric import load_rubric
     from eval.overrides import check_overrides
 
@@ -201,15 +218,24 @@ def main(argv: list[str] | None = None) -> int:
         elif visible:
             rubric = rubric.visible_only()
         check_rubric(rubric)
-        check_child_user(opts.get("child_user") or None)
+        user = opts.get("child_user") or None
+        check_child_user(user)
+        sandbox = opts.get("sandbox") or "auto"
+        if user and sandbox == "auto":
+            sandbox = "process"
+        sandbox = resolve_sandbox(sandbox)
+        if user and sandbox == "bwrap":
+            raise GradingError("child_user works with sandbox=process only")
         out = Path(opts.get("out") or f"outputs/grading/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
         out = out.resolve()
-        extra = [a for a in args if not a.lstrip("+").startswith("out=")]
+        extra = [a for a in args if not a.lstrip("+").startswith(("out=", "sandbox="))]
+        extra.append(f"sandbox={sandbox}")
+        students = [] if "submission" in opts else list_students(Path(opts["submissions"]))
+        _calibrate(rubric, sandbox)
         if "submission" in opts:
             sys.argv = [sys.argv[0], *extra, f"out={out}"]
             grade_job()
             return 0
-        students = list_students(Path(opts["submissions"]))
         options = _grading_options(extra)
         keys = {sid: regrade.grading_key(entry, rubric, options) for sid, entry in students}
         todo = [

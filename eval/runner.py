@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,11 @@ import pandas as pd
 
 from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
-from eval import interrupt, metrics, parts, version, wiring
+from eval import interrupt, metrics, parts, trajectory, version, wiring
 from eval.results import RunResult, save_run
+
+#: The ``evaluation`` settings a config may leave out (configs/config.yaml documents them).
+EVALUATION_DEFAULTS: dict[str, Any] = {"rpe_distance": 1.0, "rpe_time": 1.0, "align": False}
 
 
 def make_rng(seed: int) -> np.random.Generator:
@@ -30,15 +34,64 @@ def _nis_metrics(fr: FilterResult) -> dict[str, Any]:
     """Kalman filters' NIS: mean NIS per degree of freedom (1 if consistent) and the fraction of
     updates inside the two-sided 95 % chi-square bounds (0.95 if consistent); null otherwise."""
     if fr.nis is None or fr.nis_dof is None:
-        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None, "nis_steps": None}
     ok = np.isfinite(fr.nis) & (fr.nis_dof > 0)
     if not np.any(ok):
-        return {"nis_mean_per_dof": None, "nis_in_bounds": None}
+        return {"nis_mean_per_dof": None, "nis_in_bounds": None, "nis_steps": None}
     nis, dof = fr.nis[ok], fr.nis_dof[ok]
     return {
         "nis_mean_per_dof": float(np.sum(nis) / np.sum(dof)),
         "nis_in_bounds": metrics.fraction_in_chi2_bounds(nis, dof),
+        "nis_steps": int(nis.size),
     }
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """The pose the metrics score (aligned onto the truth if asked), the trajectory metrics
+    and their per-step columns."""
+
+    pose: np.ndarray
+    metrics: dict[str, Any]
+    columns: dict[str, np.ndarray]
+
+
+def trajectory_scoring(
+    cfg: dict[str, Any], episode: Episode, t: np.ndarray, pose: np.ndarray
+) -> Scoring:
+    """RPE over the ``evaluation`` windows and, with ``evaluation.align``, the SE(2) alignment
+    of the estimate onto the truth (see :mod:`eval.trajectory`)."""
+    ev = {**EVALUATION_DEFAULTS, **(cfg.get("evaluation") or {})}
+    n = len(t)
+    nan = np.full(n, np.nan)
+    truth = episode.truth if episode.has_truth else None
+    metrics_out: dict[str, Any] = {
+        "aligned": False,
+        "rpe_distance_m": float(ev["rpe_distance"]),
+        "rpe_time_s": float(ev["rpe_time"]),
+    }
+    if truth is not None and ev["align"]:
+        try:
+            se2 = trajectory.umeyama_se2(pose[:, :2], truth[:, :2])
+        except ValueError as exc:
+            raise wiring.ConfigError(f"evaluation.align: {exc}") from exc
+        pose = se2.apply(pose)
+        metrics_out.update(aligned=True, align_yaw=se2.theta, align_t=se2.t.tolist())
+    cols: dict[str, np.ndarray] = {}
+    for key, delta, unit in (
+        ("dist", float(ev["rpe_distance"]), "m"),
+        ("time", float(ev["rpe_time"]), "s"),
+    ):
+        if truth is not None:
+            r = trajectory.rpe(t, pose, truth, delta, unit)
+            trans, rot = r.trans, r.rot
+        else:
+            trans, rot = nan, nan
+        cols[f"rpe_trans_{key}"] = trans
+        cols[f"rpe_rot_{key}"] = rot
+        metrics_out[f"rpe_{key}_trans_rmse"] = metrics.rmse(trans) if truth is not None else None
+        metrics_out[f"rpe_{key}_rot_rmse"] = metrics.rmse(rot) if truth is not None else None
+    return Scoring(pose, metrics_out, cols)
 
 
 def summarize(
@@ -47,6 +100,8 @@ def summarize(
     """Metrics dict and the per-step table of a finished filter run."""
     ix, iy, iyaw = state_pose
     pose = fr.means[:, [ix, iy, iyaw]]
+    scoring = trajectory_scoring(cfg, episode, fr.t, pose)
+    pose = scoring.pose
     expected = episode.scenario.expected_path
     path_err = (
         metrics.path_error(pose, expected) if expected is not None else np.full(fr.n_steps, np.nan)
@@ -60,6 +115,9 @@ def summarize(
         else np.full(fr.n_steps, np.nan)
     )
     pose_covs = fr.covs[:, [ix, iy]][:, :, [ix, iy]]
+    if scoring.metrics["aligned"]:  # the covariance turns with the estimate
+        r = trajectory.rotation(scoring.metrics["align_yaw"])
+        pose_covs = r @ pose_covs @ r.T
     nees = (
         metrics.position_nees(pose, pose_covs, truth)
         if truth is not None
@@ -114,6 +172,8 @@ def summarize(
         "nees_in_bounds": (
             metrics.fraction_in_chi2_bounds(finite_nees, 2) if finite_nees.size else None
         ),
+        "nees_steps": int(finite_nees.size) if finite_nees.size else None,
+        **scoring.metrics,
         "mean_log_likelihood": float(np.mean(ll)) if ll.size else None,
         **_nis_metrics(fr),
         "mean_log_likelihood_per_row": (float(np.sum(ll) / n_rows) if ll.size and n_rows else None),
@@ -144,7 +204,9 @@ def summarize(
             "resampled": fr.resampled,
             "updated": fr.updated,
             "log_likelihood": fr.log_likelihood,
+            **scoring.columns,
             "nis": fr.nis if fr.nis is not None else np.full(fr.n_steps, np.nan),
+            "nis_dof": fr.nis_dof if fr.nis_dof is not None else np.zeros(fr.n_steps, int),
             "recovered": fr.recovered,
             "step_time_ms": fr.step_time * 1e3,
         }
@@ -215,17 +277,22 @@ def _prepare(estimator: Any) -> float:
     return float(prepare())
 
 
-def execute(
-    cfg: dict[str, Any], *, episode: Episode | None = None
-) -> tuple[RunResult, FilterResult]:
-    """Run one resolved configuration in memory (nothing written): the result and the filter's
-    per-step output (with the belief snapshots).
+@dataclass(frozen=True)
+class Executed:
+    """A finished filter run before anything is written: its result, the episode and the
+    filter's raw output (every snapshot, also those the saved result leaves out)."""
 
-    ``episode``: the dataset ``cfg["dataset"]`` describes, already loaded (the runs of a batch
-    share it); None loads it.
-    """
-    t_start = time.perf_counter()
-    wiring.validate_config(cfg)  # names, keys, types, memory: before any work
+    result: RunResult
+    episode: Episode
+    filter_result: FilterResult
+
+
+def execute(cfg: dict[str, Any], episode: Episode | None = None) -> Executed:
+    """Run one configuration in memory (no files): validate, build, filter, summarize.
+
+    ``episode``: the dataset already built from ``cfg["dataset"]`` (callers that run many
+    configurations on one dataset, such as the tuner, build it once)."""
+    wiring.validate_config(cfg)  # names, ranges, memory: before any work
     if episode is None:
         episode = wiring.build_dataset(cfg["dataset"])
     estimator = wiring.build_estimator(cfg, episode)
@@ -234,6 +301,11 @@ def execute(
     output = cfg.get("output", {})
     jit_s = _prepare(estimator)
     bar, callback = _progress(episode.n_steps, output.get("progress", "auto"))
+    every = int(output.get("snapshot_every", 50))
+    anim_every = int(output.get("animation_every", 10)) if output.get("animation") else 0
+    if anim_every < 0:
+        raise wiring.ConfigError(f"output.animation_every must be >= 1, got {anim_every}")
+    snap_every = min(x for x in (every, anim_every) if x > 0) if every or anim_every else 0
 
     def on_step(k: int) -> None:
         interrupt.check()  # Ctrl-C stops the run even if a library swallowed it
@@ -249,7 +321,7 @@ def execute(
             measurements=episode.measurements,
             prior=prior,
             rng=rng,
-            snapshot_every=int(output.get("snapshot_every", 50)),
+            snapshot_every=snap_every,
             progress=on_step,
         )
     finally:
@@ -261,27 +333,55 @@ def execute(
     m["pf_path"] = None if uses_compiled is None else ("compiled" if uses_compiled else "numpy")
     m.update(version.provenance())
     m["config"] = cfg
+    saved = fr
+    if snap_every != every:  # the saved belief keeps the snapshots of output.snapshot_every
+        last = fr.n_steps - 1
+        keep = {k: v for k, v in fr.snapshots.items() if every and (k % every == 0 or k == last)}
+        saved = replace(fr, snapshots=keep)
     result = RunResult(
         metrics=m,
         steps=steps,
-        arrays=belief_arrays(episode, fr, estimator.state_space.pose_indices),
+        arrays=belief_arrays(episode, saved, estimator.state_space.pose_indices),
     )
-    m["wall_s"] = time.perf_counter() - t_start
-    return result, fr
+    return Executed(result, episode, fr)
 
 
 def run(cfg: dict[str, Any], out_dir: str | Path, *, episode: Episode | None = None) -> RunResult:
-    """Run one configuration and write its outputs into ``out_dir`` (``episode``: see
-    :func:`execute`)."""
+    """Run one configuration and write its outputs into ``out_dir``.
+
+    ``episode``: the dataset ``cfg["dataset"]`` describes, already loaded (the runs of a batch
+    share it); None loads it.
+    """
     out = Path(out_dir)
     t_start = time.perf_counter()
-    result, _ = execute(cfg, episode=episode)
-    if cfg.get("output", {}).get("plots", True):
-        write_plots(result, out)
-    result.metrics["wall_s"] = time.perf_counter() - t_start
+    done = execute(cfg, episode)
+    result, m = done.result, done.result.metrics
+    output = cfg.get("output", {})
+    if output.get("plots", True):
+        from eval.plots import plot_error, plot_trajectory
+
+        out.mkdir(parents=True, exist_ok=True)
+        plot_trajectory(result, out / "trajectory.png")
+        plot_error(result, out / "error.png")
+        if output.get("diagnostics", True):
+            from eval.diagnostics import DIAGNOSTICS_FILE, write_diagnostics
+
+            write_diagnostics(result, out / DIAGNOSTICS_FILE)
+    if output.get("tum", True):
+        write_tum_files(result, out)
+    if output.get("animation", False):
+        from eval.animation import ANIMATION_FILE, write_animation
+
+        out.mkdir(parents=True, exist_ok=True)
+        write_animation(done, out / ANIMATION_FILE, every=int(output.get("animation_every", 10)))
+    m["wall_s"] = time.perf_counter() - t_start
     interrupt.check()
     save_run(result, out)
     return result
+
+
+#: The TUM trajectory files a run writes (eval/trajectory.py): the estimate, and the truth.
+ESTIMATE_TUM, TRUTH_TUM = "estimate.tum", "truth.tum"
 
 
 def write_plots(result: RunResult, out_dir: str | Path) -> None:
@@ -292,6 +392,17 @@ def write_plots(result: RunResult, out_dir: str | Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     plot_trajectory(result, out / "trajectory.png")
     plot_error(result, out / "error.png")
+
+
+def write_tum_files(result: RunResult, out: Path) -> None:
+    """``estimate.tum`` (the scored pose: aligned if ``evaluation.align``) and, where the
+    dataset has ground truth, ``truth.tum``, for evo and the TUM benchmark tools."""
+    out.mkdir(parents=True, exist_ok=True)
+    s = result.steps
+    trajectory.write_tum(out / ESTIMATE_TUM, s["t"].to_numpy(), s[["x", "y", "yaw"]].to_numpy())
+    truth = result.arrays.get("truth")
+    if truth is not None and np.isfinite(truth).any():
+        trajectory.write_tum(out / TRUTH_TUM, result.arrays["t"], truth)
 
 
 def format_summary(m: dict[str, Any], out_dir: str | Path) -> str:

@@ -10,12 +10,18 @@ description: >
   noisier sensors, an unknown start on noisy data, and a small particle budget.
 visibility: visible
 import_time_limit: 60
+# Gradescope's leaderboard (results.json) and the class report's leaderboard table.
+leaderboard:
+  - {name: Score, value: score}
+  - {name: "New run ATE (m)", test: 4}
+  - {name: "100 particles ATE (m)", test: 7}
 defaults:
   particles: 500
   start: known
   seed: 0
   time_limit: 120      # wall-clock s for make_estimator + reset + every step
   memory_mb: 2048
+  cpu_budget: 3        # CPU s after the import: 3 x the reference solution's on this machine
   visibility: visible
 tests:
   - name: "public: default dataset, known start (ATE)"
