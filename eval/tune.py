@@ -68,6 +68,10 @@ OWN_KEYS = (
     "out",
     "dataset_key",
     "sampler_seed",
+    "top",
+    "recheck",
+    "jobs",
+    "markdown",
 )
 #: Which dataset key a bare ``train=``/``test=`` value sets, per dataset.
 DATASET_KEYS = {"mrclam": "robot", "sim": "seed", "csv": "path", "e205": "path"}
@@ -83,14 +87,19 @@ class TuneArgs:
     estimators: list[str]
     train: list[str]
     test: list[str]
-    seeds: list[int] = field(default_factory=lambda: [0, 1])
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3])
     test_seeds: list[int] = field(default_factory=lambda: list(range(10)))
     trials: int = 25
     objective: str = "auto"
     out: Path | None = None
     dataset_key: str | None = None
     sampler_seed: int = 0
+    top: int = 3
+    recheck: int = 4
+    jobs: int = 1
+    markdown: Path | None = None
     overrides: list[str] = field(default_factory=list)
+    argv: list[str] = field(default_factory=list)
 
 
 def parse_list(text: str) -> list[str]:
@@ -147,6 +156,15 @@ def parse_args(argv: Sequence[str]) -> TuneArgs:
             raise TuneError("trials must be >= 1")
     if "sampler_seed" in own:
         a.sampler_seed = _ints(own["sampler_seed"], "sampler_seed")[0]
+    for name in ("top", "recheck", "jobs"):
+        if name in own:
+            value = _ints(own[name], name)[0]
+            if value < 1:
+                raise TuneError(f"{name} must be >= 1")
+            setattr(a, name, value)
+    if own.get("markdown"):
+        a.markdown = Path(own["markdown"])
+    a.argv = list(argv)
     a.objective = own.get("objective", "auto")
     if a.objective not in ("auto", "ate_rmse", "path_rmse", "nll"):
         raise TuneError(f"objective must be auto, ate_rmse, path_rmse or nll, got {a.objective!r}")
@@ -254,14 +272,12 @@ def _hydra_value(v: Any) -> str:
     return "'" + str(v).replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
+def _hydra_dict(entry: dict[str, Any]) -> str:
+    return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in entry.items()) + "}"
+
+
 def _hydra_list(entries: list[dict[str, Any]]) -> str:
-    return (
-        "["
-        + ",".join(
-            "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in e.items()) + "}" for e in entries
-        )
-        + "]"
-    )
+    return "[" + ",".join(_hydra_dict(e) for e in entries) + "]"
 
 
 # -- the search -----------------------------------------------------------------------------------
@@ -276,17 +292,32 @@ def search_command(
     trials: int,
     sampler_seed: int,
     sweep_dir: Path,
+    first: dict[str, Any] | None = None,
+    jobs: int = 1,
 ) -> list[str]:
-    """The Optuna-sweeper command of one estimator's search (also shown in the report)."""
+    """The Optuna-sweeper command of one estimator's search (also shown in the report):
+    trial 0 is ``first`` (the defaults), then TPE; ``jobs`` trials at a time in parallel."""
+    launch = (
+        [
+            "hydra/launcher=joblib",
+            f"hydra.launcher.n_jobs={jobs}",
+            f"hydra.sweeper.n_jobs={jobs}",
+        ]
+        if jobs > 1
+        else ["hydra.sweeper.n_jobs=1"]
+    )
     return [
         sys.executable,
         "-m",
         "eval.tune_objective",
         "-m",
         "hydra/sweeper=optuna",
+        "hydra/sweeper/sampler=tpe_defaults_first",
+        *launch,
         "hydra.sweeper.direction=minimize",
         f"hydra.sweeper.n_trials={trials}",
         f"hydra.sweeper.sampler.seed={sampler_seed}",
+        *([f"hydra.sweeper.sampler.first={_hydra_dict(first)}"] if first else []),
         "hydra.sweeper.study_name=tune",
         f"hydra.sweep.dir={sweep_dir}",
         "hydra.sweep.subdir=trial_${hydra.job.num}",
@@ -317,14 +348,183 @@ def run_search(cmd: list[str], sweep_dir: Path) -> dict[str, Any]:
     return {"best_params": dict(data["best_params"]), "best_value": float(data["best_value"])}
 
 
+@dataclass(frozen=True)
+class Trial:
+    """One finished search trial: its number, searched values and mean training objective."""
+
+    number: int
+    params: dict[str, Any]
+    value: float
+
+
+def read_trials(sweep_dir: Path, space: dict[str, str]) -> list[Trial]:
+    """The finished trials of a search, in trial order (values from each trial's
+    ``.hydra/overrides.yaml``, scores from its ``objective.json``)."""
+    out = []
+    for d in sorted(sweep_dir.glob("trial_*"), key=lambda p: int(p.name.split("_")[1])):
+        f, ov = d / "objective.json", d / ".hydra" / "overrides.yaml"
+        if not (f.is_file() and ov.is_file()):
+            continue
+        params: dict[str, Any] = {}
+        for item in yaml.safe_load(ov.read_text()) or []:
+            key, _, val = str(item).partition("=")
+            if key in space:
+                params[key] = yaml.safe_load(val)
+        out.append(
+            Trial(int(d.name.split("_")[1]), params, float(json.loads(f.read_text())["mean"]))
+        )
+    return out
+
+
 def trial_values(sweep_dir: Path) -> list[float]:
     """The mean objective of every finished trial, in trial order."""
-    vals = []
-    for d in sorted(sweep_dir.glob("trial_*"), key=lambda p: int(p.name.split("_")[1])):
-        f = d / "objective.json"
-        if f.is_file():
-            vals.append(float(json.loads(f.read_text())["mean"]))
-    return vals
+    return [t.value for t in read_trials(sweep_dir, {})]
+
+
+def fresh_seeds(used: Sequence[int], n: int) -> list[int]:
+    """``n`` seeds after every seed in ``used`` (seeds no search run has seen)."""
+    start = max(used, default=-1) + 1
+    return list(range(start, start + n))
+
+
+def is_deterministic(rows: list[dict[str, Any]]) -> bool:
+    """Whether every dataset gave the same value at its first two seeds (a Kalman filter)."""
+    by: dict[int, list[float]] = {}
+    for r in rows:
+        by.setdefault(int(r["dataset"]), []).append(float(r["value"]))
+    return bool(by) and all(len(v) >= 2 and v[0] == v[1] for v in by.values())
+
+
+@dataclass
+class Selection:
+    """How the tuned configuration was chosen.
+
+    ``candidates``: the best trials by their search score, each re-run on ``rerank_seeds`` (a
+    stochastic filter); ``chosen``: the candidate best there; ``accept_default`` and
+    ``accept_chosen``: the defaults and the chosen candidate on ``accept_seeds``, seeds neither
+    the search nor the re-ranking saw (paired per dataset and seed); the chosen values are
+    adopted only if they beat the defaults there (``adopted``)."""
+
+    deterministic: bool
+    search_seeds: list[int]
+    rerank_seeds: list[int]
+    accept_seeds: list[int]
+    candidates: list[dict[str, Any]]
+    chosen: dict[str, Any]
+    accept_default: float
+    accept_chosen: float
+    accept_rows: list[dict[str, Any]]
+    adopted: bool
+    reason: str
+
+
+def _with(cfg: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    out = cfg
+    for k, v in params.items():
+        out = set_key(out, k, v)
+    return out
+
+
+def select(
+    cfg: dict[str, Any],
+    trials: list[Trial],
+    defaults: dict[str, Any],
+    train: list[dict[str, Any]],
+    search_seeds: list[int],
+    deterministic: bool,
+    train_default: float,
+    objective: str,
+    top: int,
+    recheck: int,
+) -> Selection:
+    """Choose the tuned values among the search's trials, and decide whether to adopt them.
+
+    A stochastic filter's search score is a mean over a few seeds, so the best of many trials
+    is partly the luckiest; its ``top`` best trials are re-run on ``recheck`` fresh seeds and
+    the best there is chosen. The chosen values are then compared with the defaults on another
+    ``recheck`` fresh seeds, and adopted only if their mean is lower. A deterministic filter's
+    scores are exact: its best trial is adopted if it beats the defaults."""
+    from eval.tune_objective import FAILED, evaluate
+
+    ok = sorted((t for t in trials if t.value < FAILED), key=lambda t: (t.value, t.number))
+    if not ok:
+        return Selection(
+            deterministic,
+            search_seeds,
+            [],
+            [],
+            [],
+            dict(defaults),
+            train_default,
+            math.nan,
+            [],
+            False,
+            "no trial ran",
+        )
+    if deterministic:
+        best = ok[0]
+        adopted = best.value < train_default and best.params != defaults
+        return Selection(
+            True,
+            search_seeds,
+            [],
+            [],
+            [{"trial": best.number, "params": best.params, "search": best.value}],
+            dict(best.params),
+            train_default,
+            best.value,
+            [],
+            adopted,
+            "best trial beats the defaults on the training data"
+            if adopted
+            else "no trial beat the defaults on the training data",
+        )
+    rerank = fresh_seeds(search_seeds, recheck)
+    accept = fresh_seeds(rerank, recheck)
+    candidates = []
+    for t in ok[:top]:
+        mean, _rows = evaluate(_with(cfg, t.params), train, rerank, objective)
+        candidates.append(
+            {"trial": t.number, "params": t.params, "search": t.value, "rerank": mean}
+        )
+    pick = min(candidates, key=lambda c: (c["rerank"], c["search"]))
+    chosen = dict(pick["params"])
+    if chosen == defaults:
+        return Selection(
+            False,
+            search_seeds,
+            rerank,
+            accept,
+            candidates,
+            chosen,
+            math.nan,
+            math.nan,
+            [],
+            False,
+            "the defaults were the best candidate",
+        )
+    d_mean, d_rows = evaluate(cfg, train, accept, objective)
+    c_mean, c_rows = evaluate(_with(cfg, chosen), train, accept, objective)
+    rows = [
+        {"dataset": a["dataset"], "seed": a["seed"], "default": a["value"], "chosen": b["value"]}
+        for a, b in zip(d_rows, c_rows, strict=True)
+    ]
+    adopted = c_mean < d_mean
+    return Selection(
+        False,
+        search_seeds,
+        rerank,
+        accept,
+        candidates,
+        chosen,
+        d_mean,
+        c_mean,
+        rows,
+        adopted,
+        "the chosen values beat the defaults on fresh seeds of the training data"
+        if adopted
+        else "the chosen values did not beat the defaults on fresh seeds of the training data",
+    )
 
 
 def choose_objective(requested: str, cfg: dict[str, Any], entry: dict[str, Any]) -> str:
@@ -431,35 +631,39 @@ class EstimatorResult:
     preset: Path
     search_s: float
     heldout_s: float
+    selection: Selection
+    search_cpu: float
+    heldout_cpu: float
 
 
 def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs, total_s: float):
-    """``tune_report.md``: default against tuned on the held-out runs, and the ranking."""
+def _decision(r: EstimatorResult) -> str:
+    sel = r.selection
+    if not sel.adopted:
+        return f"defaults kept ({sel.reason})"
+    return "tuned adopted"
+
+
+def _train_check(r: EstimatorResult) -> str:
+    """The training objective behind the decision: fresh seeds for a stochastic filter."""
+    sel = r.selection
+    if sel.deterministic:
+        return f"{r.train_default:.4f} → {r.train_best:.4f}"
+    if math.isfinite(sel.accept_chosen):
+        return f"{sel.accept_default:.4f} → {sel.accept_chosen:.4f}"
+    return "—"
+
+
+def summary_rows(runs: Any, results: list[EstimatorResult], metric: str, name: str) -> list[dict]:
+    """One row per estimator: held-out metric at the defaults and tuned, the decision, the
+    training check and the time spent."""
     import pandas as pd
 
-    from datasets.atomic import atomic_write_text
-    from eval.report import Doc, collect_runs, format_table
-    from eval.stats import comparison_rows, metric_interval, ranking, verdict
+    from eval.stats import metric_interval
 
-    col = collect_runs(out / "heldout")
-    runs = col.runs
-    runs["label"] = [str(d).split("/")[0] for d in runs["run_dir"]]
-    objective = results[0].objective if results else "ate_rmse"
-    metric = {"nll": "mean_log_likelihood_per_row"}.get(objective, objective)
-    name = {"ate_rmse": "ATE RMSE", "path_rmse": "path RMSE"}.get(metric, metric)
-    doc = Doc(title=f"Tuning report: {out.name}")
-    when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    doc.para(
-        f"Written {when}. Training datasets `{', '.join(args.train)}`, held-out datasets "
-        f"`{', '.join(args.test)}` (by `{args.dataset_key}`); {args.trials} Optuna (TPE) trials "
-        f"per estimator, each scored as the mean {objective} over the training datasets and "
-        f"filter seeds {args.seeds}; held-out seeds {args.test_seeds}. Wall time "
-        f"{total_s:.0f} s in all. Common overrides: `{' '.join(args.overrides) or '(none)'}`."
-    )
     summary = []
     for r in results:
         sub = runs[runs["label"].str.startswith(f"{r.estimator}-")]
@@ -476,18 +680,53 @@ def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs,
             )
         ok = vals["tuned"].mean <= vals["default"].mean
         cells["tuned ≤ default"] = "yes" if ok else "NO"
-        cells[f"train {objective}: default → tuned"] = (
-            f"{r.train_default:.4f} → {r.train_best:.4f}"
-            + (" (defaults kept)" if r.kept_default else "")
+        cells["decision"] = _decision(r)
+        cells[f"train {r.objective}, decisive check: default → tuned"] = _train_check(r)
+        cells["wall / CPU [s]"] = (
+            f"{r.search_s + r.heldout_s:.0f} / {r.search_cpu + r.heldout_cpu:.0f}"
         )
-        cells["search / held-out [s]"] = f"{r.search_s:.0f} / {r.heldout_s:.0f}"
         summary.append(cells)
+    return summary
+
+
+def write_tune_report(
+    out: Path, results: list[EstimatorResult], args: TuneArgs, total_s: float, total_cpu: float
+) -> tuple[Path, Any]:
+    """``tune_report.md``: default against tuned on the held-out runs, and the ranking; also
+    returns the report (its blocks feed the results page)."""
+    import pandas as pd
+
+    from datasets.atomic import atomic_write_text
+    from eval.report import Doc, collect_runs, format_table
+    from eval.stats import comparison_rows, metric_interval, ranking, verdict
+
+    col = collect_runs(out / "heldout")
+    runs = col.runs
+    runs["label"] = [str(d).split("/")[0] for d in runs["run_dir"]]
+    objective = results[0].objective if results else "ate_rmse"
+    metric = {"nll": "mean_log_likelihood_per_row"}.get(objective, objective)
+    name = {"ate_rmse": "ATE RMSE", "path_rmse": "path RMSE"}.get(metric, metric)
+    doc = Doc(title=f"Tuning report: {out.name}")
+    when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    doc.para(
+        f"Written {when}. Training datasets `{', '.join(args.train)}`, held-out datasets "
+        f"`{', '.join(args.test)}` (by `{args.dataset_key}`); {args.trials} Optuna trials per "
+        f"estimator (TPE; trial 0 is the defaults), each scored as the mean {objective} over the "
+        f"training datasets and filter seeds {args.seeds} (one seed for a deterministic filter); "
+        f"for a particle filter the {args.top} best trials re-run on {args.recheck} fresh seeds "
+        f"and the best of them checked against the defaults on {args.recheck} further fresh "
+        f"seeds; held-out seeds {args.test_seeds}. Time in all: {total_s:.0f} s wall, "
+        f"{total_cpu:.0f} s CPU. Common overrides: `{' '.join(args.overrides) or '(none)'}`."
+    )
     doc.heading("Default against tuned, held-out data")
-    doc.table(pd.DataFrame(summary))
+    doc.table(pd.DataFrame(summary_rows(runs, results, metric, name)))
     doc.para(
         "Means over held-out datasets and seeds with their 95% intervals (bootstrap for "
         "errors); the paired tests below match every tuned run with the default run of the "
-        "same dataset and seed."
+        "same dataset and seed. The decisive check is the training objective the adoption "
+        "rests on: for a stochastic filter the defaults and the chosen values on training "
+        "seeds that neither the search nor the choice among its best trials saw; for a "
+        "deterministic filter the exact training objective."
     )
     for r in results:
         sub = runs[runs["label"].str.startswith(f"{r.estimator}-")].copy()
@@ -512,7 +751,32 @@ def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs,
             _s, cmp = ranking(sub, "group", key, mname)
             for _, row in cmp.iterrows():
                 doc.para(verdict(row, mname, unit))
-        changed = {k: (r.defaults.get(k), r.best.get(k)) for k in r.space}
+        sel = r.selection
+        doc.para(f"Decision: {_decision(r)}.")
+        if not sel.deterministic and sel.candidates:
+            doc.para(
+                f"The {len(sel.candidates)} best trials by their search score (seeds "
+                f"{sel.search_seeds}), re-run on fresh seeds {sel.rerank_seeds}; the best "
+                f"there was checked against the defaults on seeds {sel.accept_seeds}: "
+                + (
+                    f"defaults {sel.accept_default:.4f}, chosen {sel.accept_chosen:.4f}."
+                    if math.isfinite(sel.accept_chosen)
+                    else "not needed (the defaults were the best candidate)."
+                )
+            )
+            doc.table(
+                pd.DataFrame(
+                    [
+                        {
+                            "trial": c["trial"],
+                            f"search {r.objective}": f"{c['search']:.4f}",
+                            f"fresh seeds {r.objective}": f"{c['rerank']:.4f}",
+                        }
+                        for c in sel.candidates
+                    ]
+                )
+            )
+        changed = {k: (r.defaults.get(k), sel.chosen.get(k)) for k in r.space}
         doc.code(
             "\n".join(
                 f"{k}: {_fmt(a)} -> {_fmt(b)}   # searched {r.space[k]}"
@@ -529,13 +793,13 @@ def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs,
         best_so_far = [min(r.trials[: i + 1]) for i in range(len(r.trials))]
         if best_so_far:
             doc.para(
-                "Best training objective after 1, 5, 10, ... trials: "
+                "Best search score after 1, 5, 10, ... trials: "
                 + ", ".join(
                     f"{best_so_far[i]:.4f}"
                     for i in range(len(best_so_far))
                     if i in (0, 4) or (i + 1) % 10 == 0 or i == len(best_so_far) - 1
                 )
-                + "."
+                + f" (trial 0, the defaults: {r.trials[0]:.4f})."
             )
     tuned = runs[runs["label"].str.endswith("-tuned")].copy()
     default = runs[runs["label"].str.endswith("-default")].copy()
@@ -554,14 +818,51 @@ def write_tune_report(out: Path, results: list[EstimatorResult], args: TuneArgs,
         doc.table(format_table(comparison_table(g)))
     path = out / TUNE_REPORT
     atomic_write_text(path, doc.to_markdown())
-    return path
+    return path, doc
+
+
+def write_results_markdown(
+    path: Path, doc: Any, args: TuneArgs, total_s: float, total_cpu: float
+) -> None:
+    """A results page (docs/results/) from the tuning report: the command, the machine, the
+    time taken, and the report's tables and verdicts (held-out comparison table left out)."""
+    from eval.report import Doc
+    from eval.resultsdoc import command_line, write_results_page
+
+    body = Doc(title="")
+    keep = True
+    for kind, val in doc.blocks:
+        if kind == "h" and val[1] == "Held-out comparison table":
+            keep = False
+        elif kind == "h":
+            keep = True
+        if keep:
+            body.blocks.append((kind, (val[0] + 1, val[1]) if kind == "h" else val))
+    text = body.to_markdown().split("\n", 2)[2]  # without the empty title
+    write_results_page(
+        path,
+        f"Tuning on training data, judged on held-out data ({', '.join(args.estimators)})",
+        command_line("eval.tune", args.argv),
+        [
+            f"The whole recipe took {total_s:.0f} s wall and {total_cpu:.0f} s CPU "
+            f"(this process and its children) with `jobs={args.jobs}`. What the columns mean: "
+            "[tuning how-to](../how-to/tuning.md#reading-the-report)."
+        ],
+        text.splitlines(),
+    )
 
 
 # -- main -----------------------------------------------------------------------------------------
 
 
+def cpu_seconds() -> float:
+    """CPU time of this process and its finished children (user + system), in seconds."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
-    """Search, preset and held-out runs of one estimator."""
+    """Search, selection, preset and held-out runs of one estimator."""
     from eval.tune_objective import evaluate
 
     base = compose([*args.overrides, f"estimator={estimator}"])
@@ -579,51 +880,59 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
     train = dataset_entries(args.train, key)
     test = dataset_entries(args.test, key)
     objective = choose_objective(args.objective, base.cfg, train[0])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_seconds()
+    quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
+    defaults = {k: get_key(base.cfg, k) for k in space}
+    train_default, default_rows = evaluate(quiet, train, args.seeds, objective)
+    deterministic = is_deterministic(default_rows)
+    search_seeds = args.seeds[:1] if deterministic else list(args.seeds)
     cmd = search_command(
         [*args.overrides, f"estimator={estimator}"],
         base.choices,
         train,
-        args.seeds,
+        search_seeds,
         objective,
         args.trials,
         args.sampler_seed,
         out / estimator / "search",
+        first=defaults,
+        jobs=args.jobs,
     )
-    found = run_search(cmd, out / estimator / "search")
-    quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
-    train_default, _ = evaluate(quiet, train, args.seeds, objective)
-    kept_default = not found["best_value"] < train_default
-    best = {} if kept_default else found["best_params"]
-    defaults = {k: get_key(base.cfg, k) for k in space}
-    search_s = time.perf_counter() - t0
+    run_search(cmd, out / estimator / "search")
+    trials = read_trials(out / estimator / "search", space)
+    sel = select(
+        quiet,
+        trials,
+        defaults,
+        train,
+        search_seeds,
+        deterministic,
+        train_default,
+        objective,
+        args.top,
+        args.recheck,
+    )
+    best = sel.chosen if sel.adopted else {}
+    from datasets.atomic import atomic_write_text
+
+    atomic_write_text(
+        out / estimator / "selection.json",
+        json.dumps({"train_default": train_default, **sel.__dict__}, indent=1, default=str) + "\n",
+    )
+    search_s, search_cpu = time.perf_counter() - t0, cpu_seconds() - c0
     preset = out / "presets" / "experiment" / f"tuned_{estimator}.yaml"
     header = (
         f"{estimator} tuned by python -m eval.tune on {key} {', '.join(args.train)} "
-        f"({objective}: default {train_default:.4f}, tuned "
-        f"{min(train_default, found['best_value']):.4f}).\n"
+        f"({objective}; {'tuned values adopted' if sel.adopted else 'defaults kept'}: "
+        f"{sel.reason}).\n"
         f"Rerun: python -m eval --config-dir {preset.parent.parent} experiment={preset.stem}"
     )
     write_preset(preset, base.cfg, base.choices, best, header)
-    t1 = time.perf_counter()
-    heldout_runs(
-        f"{estimator}-default",
-        base.cfg,
-        {},
-        base.overrides,
-        test,
-        args.test_seeds,
-        out / "heldout",
-    )
-    heldout_runs(
-        f"{estimator}-tuned",
-        base.cfg,
-        best,
-        base.overrides,
-        test,
-        args.test_seeds,
-        out / "heldout",
-    )
+    t1, c1 = time.perf_counter(), cpu_seconds()
+    for label, params in ((f"{estimator}-default", {}), (f"{estimator}-tuned", best)):
+        heldout_runs(
+            label, base.cfg, params, base.overrides, test, args.test_seeds, out / "heldout"
+        )
     return EstimatorResult(
         estimator=estimator,
         objective=objective,
@@ -631,19 +940,22 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         defaults=defaults,
         best={**defaults, **best},
         train_default=train_default,
-        train_best=min(train_default, found["best_value"]),
-        kept_default=kept_default,
-        trials=trial_values(out / estimator / "search"),
+        train_best=min([t.value for t in trials] + [train_default]),
+        kept_default=not sel.adopted,
+        trials=[t.value for t in trials],
         command=cmd,
         preset=preset,
         search_s=search_s,
         heldout_s=time.perf_counter() - t1,
+        selection=sel,
+        search_cpu=search_cpu,
+        heldout_cpu=cpu_seconds() - c1,
     )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_seconds()
     try:
         args = parse_args(argv)
         stamp = _dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
@@ -654,15 +966,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"tuning {est} ({args.trials} trials)...", flush=True)
             r = tune_one(est, args, out)
             print(
-                f"  {est}: train {r.objective} {r.train_default:.4f} -> {r.train_best:.4f}; "
-                f"search {r.search_s:.0f} s, held-out {r.heldout_s:.0f} s; preset {r.preset}",
+                f"  {est}: train {r.objective} {r.train_default:.4f} -> best trial "
+                f"{r.train_best:.4f}; {_decision(r)}; search {r.search_s:.0f} s "
+                f"(CPU {r.search_cpu:.0f} s), held-out {r.heldout_s:.0f} s "
+                f"(CPU {r.heldout_cpu:.0f} s); preset {r.preset}",
                 flush=True,
             )
             results.append(r)
         from eval.report import write_report
 
         write_report(out / "heldout")
-        path = write_tune_report(out, results, args, time.perf_counter() - t0)
+        total_s, total_cpu = time.perf_counter() - t0, cpu_seconds() - c0
+        path, doc = write_tune_report(out, results, args, total_s, total_cpu)
+        if args.markdown is not None:
+            write_results_markdown(args.markdown, doc, args, total_s, total_cpu)
     except EstimationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -670,7 +987,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     print(f"tuning report: {path}\n  held-out runs: {out / 'heldout' / 'report.md'}")
-    print(f"  wall time {time.perf_counter() - t0:.0f} s")
+    print(f"  wall time {time.perf_counter() - t0:.0f} s, CPU {cpu_seconds() - c0:.0f} s")
     return 0
 
 
