@@ -884,7 +884,10 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
     quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
     defaults = {k: get_key(base.cfg, k) for k in space}
     train_default, default_rows = evaluate(quiet, train, args.seeds, objective)
-    deterministic = is_deterministic(default_rows)
+    probe = default_rows
+    if len(args.seeds) < 2:  # one more run tells a deterministic filter from a stochastic one
+        probe = evaluate(quiet, train[:1], [args.seeds[0], args.seeds[0] + 1], objective)[1]
+    deterministic = is_deterministic(probe)
     search_seeds = args.seeds[:1] if deterministic else list(args.seeds)
     cmd = search_command(
         [*args.overrides, f"estimator={estimator}"],

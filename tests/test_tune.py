@@ -109,6 +109,169 @@ def test_objective_scores() -> None:
     assert FAILED > 1e3
 
 
+def test_selection_arguments() -> None:
+    a = tune.parse_args(["train=1", "test=2", "top=5", "recheck=6", "jobs=2", "markdown=x.md"])
+    assert (a.top, a.recheck, a.jobs, a.markdown) == (5, 6, 2, Path("x.md"))
+    assert a.seeds == [0, 1, 2, 3]  # a stochastic filter's trial averages over four seeds
+    with pytest.raises(tune.TuneError, match="top must be >= 1"):
+        tune.parse_args(["train=1", "test=2", "top=0"])
+
+
+def test_fresh_seeds_follow_every_used_seed() -> None:
+    assert tune.fresh_seeds([0, 1, 2, 3], 4) == [4, 5, 6, 7]
+    assert tune.fresh_seeds([7, 2], 2) == [8, 9]
+    assert tune.fresh_seeds([], 1) == [0]
+
+
+def test_a_filter_is_deterministic_when_every_dataset_repeats_its_value() -> None:
+    rows = [
+        {"dataset": 0, "seed": 0, "value": 0.2},
+        {"dataset": 0, "seed": 1, "value": 0.2},
+        {"dataset": 1, "seed": 0, "value": 0.3},
+        {"dataset": 1, "seed": 1, "value": 0.3},
+    ]
+    assert tune.is_deterministic(rows)
+    rows[3] = {"dataset": 1, "seed": 1, "value": 0.31}
+    assert not tune.is_deterministic(rows)
+    assert not tune.is_deterministic(rows[:1])  # one seed says nothing
+
+
+class FakeObjective:
+    """A stochastic filter whose objective is ``true(x) + noise(seed)``: the noise is large at
+    the search seeds for one 'lucky' trial only, as a best-of-many pick over a few seeds is."""
+
+    def __init__(self, true: dict[float, float], lucky: float, search_seeds: int) -> None:
+        self.true, self.lucky, self.search_seeds = true, lucky, search_seeds
+        self.calls: list[tuple[float, list[int]]] = []
+
+    def __call__(self, cfg, train, seeds, objective):  # type: ignore[no-untyped-def]
+        x = cfg["measurement"]["sigma"]
+        self.calls.append((x, list(seeds)))
+        rows = []
+        for i in range(len(train)):
+            for s in seeds:
+                noise = (
+                    -0.1
+                    if (x == self.lucky and s < self.search_seeds)
+                    else 0.001 * ((s * 7 + i) % 3)
+                )
+                rows.append({"dataset": i, "seed": s, "value": self.true[x] + noise})
+        return sum(r["value"] for r in rows) / len(rows), rows
+
+
+def _trials(fake: FakeObjective, seeds: list[int]) -> list[tune.Trial]:
+    cfg = {"measurement": {"sigma": 0.0}}
+    return [
+        tune.Trial(
+            n,
+            {"measurement.sigma": x},
+            fake({**cfg, "measurement": {"sigma": x}}, [{}, {}], seeds, "ate_rmse")[0],
+        )
+        for n, x in enumerate(fake.true)
+    ]
+
+
+def test_a_lucky_trial_is_not_chosen_and_a_better_one_is_checked_on_unseen_seeds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import eval.tune_objective as obj
+
+    # trial 0 is the defaults (0.1); 0.3 is lucky at the search seeds; 0.2 is truly better
+    fake = FakeObjective({0.1: 0.25, 0.2: 0.22, 0.3: 0.30}, lucky=0.3, search_seeds=4)
+    trials = _trials(fake, [0, 1, 2, 3])
+    assert min(trials, key=lambda t: t.value).params == {"measurement.sigma": 0.3}
+    monkeypatch.setattr(obj, "evaluate", fake)
+    fake.calls.clear()
+    sel = tune.select(
+        {"measurement": {"sigma": 0.1}},
+        trials,
+        {"measurement.sigma": 0.1},
+        [{}, {}],
+        [0, 1, 2, 3],
+        False,
+        trials[0].value,
+        "ate_rmse",
+        top=2,
+        recheck=4,
+    )
+    assert [c["trial"] for c in sel.candidates] == [2, 1]  # the two best search scores
+    assert sel.chosen == {"measurement.sigma": 0.2} and sel.adopted
+    assert sel.rerank_seeds == [4, 5, 6, 7] and sel.accept_seeds == [8, 9, 10, 11]
+    # the re-ranking and the check ran on seeds the search never used
+    assert all(min(seeds) >= 4 for _x, seeds in fake.calls)
+    assert sel.accept_chosen == pytest.approx(0.22, abs=0.003)
+    assert sel.accept_default == pytest.approx(0.25, abs=0.003)
+
+
+def test_the_defaults_are_kept_when_the_choice_does_not_beat_them_on_unseen_seeds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import eval.tune_objective as obj
+
+    # only the lucky trial beats the defaults at the search seeds; on fresh seeds nothing does
+    fake = FakeObjective({0.1: 0.25, 0.2: 0.26, 0.3: 0.27}, lucky=0.3, search_seeds=2)
+    trials = _trials(fake, [0, 1])
+    monkeypatch.setattr(obj, "evaluate", fake)
+    sel = tune.select(
+        {"measurement": {"sigma": 0.1}},
+        trials,
+        {"measurement.sigma": 0.1},
+        [{}, {}],
+        [0, 1],
+        False,
+        trials[0].value,
+        "ate_rmse",
+        top=1,
+        recheck=3,
+    )
+    assert sel.chosen == {"measurement.sigma": 0.3}  # the only candidate ...
+    assert not sel.adopted and "did not beat" in sel.reason  # ... fails the unseen seeds
+    assert sel.accept_seeds == [5, 6, 7]
+    # with the defaults among the candidates, they win the re-ranking: no check needed
+    sel = tune.select(
+        {"measurement": {"sigma": 0.1}},
+        trials,
+        {"measurement.sigma": 0.1},
+        [{}, {}],
+        [0, 1],
+        False,
+        trials[0].value,
+        "ate_rmse",
+        top=3,
+        recheck=3,
+    )
+    assert not sel.adopted and sel.reason == "the defaults were the best candidate"
+
+
+def test_a_deterministic_filter_adopts_its_best_trial_only_below_the_defaults() -> None:
+    trials = [tune.Trial(0, {"m.s": 0.1}, 0.25), tune.Trial(1, {"m.s": 0.2}, 0.21)]
+    sel = tune.select({}, trials, {"m.s": 0.1}, [{}], [0], True, 0.25, "ate_rmse", 3, 4)
+    assert sel.adopted and sel.chosen == {"m.s": 0.2} and sel.rerank_seeds == []
+    trials = [tune.Trial(0, {"m.s": 0.1}, 0.25), tune.Trial(1, {"m.s": 0.2}, 0.26)]
+    sel = tune.select({}, trials, {"m.s": 0.1}, [{}], [0], True, 0.25, "ate_rmse", 3, 4)
+    assert not sel.adopted and sel.chosen == {"m.s": 0.1}
+
+
+def test_the_sampler_starts_from_the_given_values() -> None:
+    import optuna
+
+    from eval.tune_sampler import defaults_first_tpe
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sampler = defaults_first_tpe({"x": 0.37, "y": 3}, seed=0, n_startup_trials=2)
+    study = optuna.create_study(sampler=sampler)
+    seen = []
+    for _ in range(4):
+        trial = study.ask()
+        x = trial.suggest_float("x", 0.01, 1.0, log=True)
+        y = trial.suggest_int("y", 1, 5)
+        z = trial.suggest_float("z", 0.0, 1.0)
+        seen.append((x, y, z))
+        study.tell(trial, (x - 0.5) ** 2)
+    assert seen[0][:2] == (0.37, 3) and 0.0 <= seen[0][2] <= 1.0  # z was not given: sampled
+    assert all(s[0] != 0.37 for s in seen[1:])
+
+
 @pytest.mark.slow
 def test_tiny_tuning_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "tune"
@@ -123,6 +286,7 @@ def test_tiny_tuning_end_to_end(tmp_path: Path) -> None:
         "seeds=0",
         "test_seeds=0,1",
         f"out={out}",
+        f"markdown={tmp_path / 'page.md'}",
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -130,10 +294,21 @@ def test_tiny_tuning_end_to_end(tmp_path: Path) -> None:
     trials = sorted((out / "ekf" / "search").glob("trial_*/objective.json"))
     assert len(trials) == 3
     values = [json.loads(t.read_text())["mean"] for t in trials]
+    # trial 0 is the defaults; a Kalman filter is searched at one seed
+    space = tune.search_space({"motion": "seed", "measurement": "seed"})
+    first = tune.read_trials(out / "ekf" / "search", space)[0]
+    defaults = {"motion.sigma_yaw": 0.024, "measurement.sigma": 0.1}
+    assert first.number == 0 and first.params == defaults
+    assert json.loads(trials[0].read_text())["runs"][0]["seed"] == 0
+    assert len(json.loads(trials[0].read_text())["runs"]) == 1
+    selection = json.loads((out / "ekf" / "selection.json").read_text())
+    assert selection["deterministic"] is True
+    page = (tmp_path / "page.md").read_text()
+    assert page.startswith("# Tuning on training data") and "python -m eval.tune" in page
+    assert "s CPU" in page
     best = yaml.safe_load((out / "ekf" / "search" / "optimization_results.yaml").read_text())
     assert best["best_value"] == pytest.approx(min(values))
     # the tuned values lie inside the declared space
-    space = tune.search_space({"motion": "seed", "measurement": "seed"})
     for key, value in best["best_params"].items():
         lo, hi = (float(x) for x in re.findall(r"[\d.e-]+", space[key])[-2:])
         assert lo <= value <= hi
