@@ -7,19 +7,26 @@ Recommended use (docs/how-to/tuning.md)::
 For each estimator it
 
 1. **searches** the noise parameters declared for its models in ``configs/search/<group>/
-   <option>.yaml`` with Hydra's Optuna sweeper (TPE, ``trials`` trials, a fixed sampler seed),
-   each trial scored by :mod:`eval.tune_objective` on every training dataset and filter seed
-   (``seeds``): ``ate_rmse`` where the data have ground truth, else ``path_rmse`` with an
-   expected path, else the negative mean predictive log-likelihood (``objective=auto``);
-2. keeps the best trial, or the shipped defaults if no trial beat them on the training data;
-3. writes it as a preset, ``OUT/presets/experiment/tuned_<estimator>.yaml``, that reruns with
-   ``python -m eval --config-dir OUT/presets experiment=tuned_<estimator> ...``;
+   <option>.yaml`` with Hydra's Optuna sweeper (TPE, ``trials`` trials, a fixed sampler seed;
+   trial 0 is the shipped defaults), each trial scored by :mod:`eval.tune_objective` on every
+   training dataset and filter seed (``seeds``; one seed for a deterministic filter, found by
+   running the defaults at two): ``ate_rmse`` where the data have ground truth, else
+   ``path_rmse`` with an expected path, else the negative mean predictive log-likelihood
+   (``objective=auto``);
+2. **chooses**: a deterministic filter's best trial is exact; a stochastic filter's best score
+   is partly luck (the best of many means over a few seeds), so its ``top`` best trials re-run
+   on ``recheck`` fresh training seeds and the best there is chosen;
+3. **adopts** the choice only if it beats the defaults on the training data (a stochastic
+   filter: on ``recheck`` further fresh seeds, neither searched nor used to choose), else keeps
+   the defaults, and writes the result as a preset, ``OUT/presets/experiment/
+   tuned_<estimator>.yaml``, that reruns with ``python -m eval --config-dir OUT/presets
+   experiment=tuned_<estimator> ...``;
 4. runs the defaults and the tuned configuration on every **held-out** dataset (``test``) and
    seed (``test_seeds``), saved as ordinary runs under ``OUT/heldout/``;
 
 then writes ``OUT/tune_report.md`` (default against tuned per estimator on the held-out data,
 paired over datasets and seeds; the ranking of the tuned estimators and whether it is
-significant) and the ordinary comparison report of the held-out runs
+significant; wall and CPU time) and the ordinary comparison report of the held-out runs
 (``OUT/heldout/report.md``, with diagnostics of each median seed).
 
 Own arguments (everything else is a ``python -m eval`` override, e.g. ``experiment=mrclam``):
@@ -28,8 +35,11 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
 * ``train=1,2,3`` / ``test=4,5``: datasets, as values of ``dataset_key`` (default by dataset:
   ``robot`` for ``mrclam``, ``seed`` for ``sim``, ``path`` for ``csv`` and ``e205``);
   ``range(0,5)`` is accepted too;
-* ``seeds=0,1`` (filter seeds per training run), ``test_seeds=range(0,10)``;
+* ``seeds=0,1,2,3`` (filter seeds per training run), ``test_seeds=range(0,10)``;
 * ``trials=25``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
+* ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
+* ``jobs=1`` (trials at a time, in parallel processes with ``jobs=2``);
+* ``markdown=FILE``: also write a results page (command, machine, tables) for docs/results/;
 * ``out=outputs/tune/<time>`` (an existing directory resumes: finished held-out runs are kept).
 
 Exit codes: 0 done; 2 bad input (unknown argument, no search space for the models, a dataset

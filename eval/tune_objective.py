@@ -15,7 +15,8 @@ log-likelihood per measurement row, for data with neither ground truth nor an ex
 A deterministic filter (every seed gives the same objective, as Kalman filters do) is run at
 the first two seeds only. A run that fails (a diverged filter, a parameter its model rejects)
 scores :data:`FAILED`, so the search moves away from it instead of stopping. Each trial writes
-``objective.json`` (the value per dataset and seed) into its Hydra job directory.
+``objective.json`` (the value per dataset and seed, and the CPU time its runs took) into its
+Hydra job directory.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -102,11 +104,14 @@ def main(cfg: DictConfig) -> float:
         sys.exit(2)
     out = plain.setdefault("output", {})
     out.update(plots=False, progress=False, tum=False, animation=False)
+    cpu0 = time.process_time()
     mean, rows = evaluate(plain, train, seeds, objective)  # type: ignore[arg-type]
+    cpu = time.process_time() - cpu0
     job_dir = Path(HydraConfig.get().runtime.output_dir)
     job_dir.mkdir(parents=True, exist_ok=True)
     (job_dir / "objective.json").write_text(
-        json.dumps({"objective": objective, "mean": mean, "runs": rows}, indent=1) + "\n"
+        json.dumps({"objective": objective, "mean": mean, "cpu_s": cpu, "runs": rows}, indent=1)
+        + "\n"
     )
     return float(mean)
 
