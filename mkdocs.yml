@@ -65,7 +65,6 @@ nav:
       - Use it from Python: how-to/python-api.md
       - Run the real datasets: how-to/real-datasets.md
       - Run large sweeps (resume, SLURM): how-to/sweeps.md
-      - Tune a filter: how-to/tuning.md
       - Grade a class (rubrics, Gradescope): how-to/grading.md
       - Tune the noise on training data: how-to/tuning.md
   - Reference:
@@ -97,4 +96,6 @@ nav:
       - Accuracy (simulated): results/accuracy.md
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
+      - Tuning (MRCLAM): results/tuning-mrclam.md
+      - Tuning (simulated): results/tuning-sim.md
       - Speed: results/speed.md
