@@ -59,6 +59,29 @@ def clean_rows(rows: FloatArray) -> FloatArray:
     return r if keep.all() else r[keep]
 
 
+def clean_all_rows(measurements: Sequence[FloatArray]) -> list[FloatArray]:
+    """:func:`clean_rows` of every step's rows.
+
+    Checked in one pass over the rows stacked together where every step holds a 2-D float
+    array of the same width (what the datasets give): a step's rows are then passed on as they
+    are unless one of them has a NaN.
+    """
+    arrays = list(measurements)
+    widths = {m.shape[1] for m in arrays if isinstance(m, np.ndarray) and m.ndim == 2}
+    plain = len(widths) == 1 and all(
+        isinstance(m, np.ndarray) and m.ndim == 2 and m.dtype == np.float64 for m in arrays
+    )
+    if not plain or not arrays:
+        return [clean_rows(m) for m in arrays]
+    stacked = np.concatenate(arrays, axis=0)
+    bad = ~np.all(np.isfinite(stacked), axis=1)
+    if not bad.any():
+        return arrays
+    ends = np.cumsum([len(m) for m in arrays])
+    dirty = set(np.searchsorted(ends, np.flatnonzero(bad), side="right").tolist())
+    return [clean_rows(m) if k in dirty else m for k, m in enumerate(arrays)]
+
+
 def run_filter(
     estimator: Estimator,
     *,
@@ -91,7 +114,7 @@ def run_filter(
     nis_dof = np.zeros(n, dtype=np.int64)
     particle_count = np.zeros(n, dtype=np.int64)
     snapshots: dict[int, Snapshot] = {}
-    rows = [clean_rows(m) for m in measurements]
+    rows = clean_all_rows(measurements)
     start = time.perf_counter()
     estimator.reset(prior, rng)
     step_time[0] = time.perf_counter() - start

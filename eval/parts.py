@@ -103,6 +103,26 @@ def resolve(target: Any, section: str) -> Callable[..., Any]:
     return typing.cast(Callable[..., Any], obj)
 
 
+def _memo(compute: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """``compute(fn)`` remembered per ``fn`` (a sweep's batch builds the same parts hundreds of
+    times; ``inspect.signature`` and ``get_type_hints`` are most of a part's build time). An
+    unhashable ``fn`` is computed each time."""
+    memo: dict[Any, Any] = {}
+
+    @functools.wraps(compute)
+    def wrapper(fn: Any) -> Any:
+        try:
+            return memo[fn]
+        except KeyError:
+            memo[fn] = value = compute(fn)
+            return value
+        except TypeError:
+            return compute(fn)
+
+    return wrapper
+
+
+@_memo
 def signature_params(fn: Callable[..., Any]) -> tuple[dict[str, inspect.Parameter], bool]:
     """The keyword parameters of ``fn`` (a class: its ``__init__``) and whether it takes
     ``**kwargs``."""
@@ -119,6 +139,7 @@ def signature_params(fn: Callable[..., Any]) -> tuple[dict[str, inspect.Paramete
     return params, var_kw
 
 
+@_memo
 def _hints(fn: Callable[..., Any]) -> dict[str, Any]:
     try:
         target = fn.__init__ if isinstance(fn, type) else fn  # type: ignore[misc]
@@ -235,7 +256,12 @@ def check_params(
 
 
 def _tuples(value: Any) -> Any:
-    """YAML lists as tuples (parts are frozen dataclasses; their sequences are tuples)."""
+    """YAML lists as tuples (parts are frozen dataclasses; their sequences are tuples), and
+    OmegaConf containers as plain ones."""
+    if type(value).__module__.startswith("omegaconf"):
+        from omegaconf import OmegaConf
+
+        value = OmegaConf.to_container(value, resolve=True)
     if isinstance(value, list | tuple):
         return tuple(_tuples(v) for v in value)
     if isinstance(value, dict):
@@ -311,16 +337,29 @@ def build(
             extra[key] = context[key]()
     target = _target_of(group, node)
     try:
-        if isinstance(target, str):  # Hydra's instantiate, as a partial completed below
+        if isinstance(target, str) and _nested_target(params):
+            # Hydra's instantiate, as a partial completed below: it builds the nested parts
             partial = instantiate({"_target_": target, **params}, _partial_=True, _convert_="all")
             call = functools.partial(partial.func, *partial.args, **_tuples(partial.keywords))
-        else:  # a callable put in the node by Python code
+        else:
+            # a flat node (no nested ``_target_``), or a callable put in the node by Python
+            # code: what instantiate(_partial_=True, _convert_="all") would build, without its
+            # round trip through OmegaConf (most of a batched run's set-up time)
             call = functools.partial(fn, **_tuples(params))
         return call(**extra)
     except DatasetError:
         raise  # a problem with the data file, which names itself
     except (EstimationError, TypeError, ValueError) as exc:
         raise ConfigError(_in_section(section, exc)) from None
+
+
+def _nested_target(value: Any) -> bool:
+    """Whether ``value`` holds a node with a ``_target_`` at any depth."""
+    if isinstance(value, Mapping):
+        return "_target_" in value or any(_nested_target(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return any(_nested_target(v) for v in value)
+    return False
 
 
 def _in_section(section: str, exc: BaseException) -> str:

@@ -150,6 +150,9 @@ def umeyama_se2(est_xy: FloatArray, truth_xy: FloatArray) -> SE2:
     return SE2(theta, mu_g - r @ mu_e)
 
 
+_TUM_LINE = "%.6f %.6f %.6f 0 0 0 %.9f %.9f"
+
+
 def tum_lines(t: FloatArray, pose: FloatArray) -> list[str]:
     """TUM lines ``t tx ty tz qx qy qz qw`` of the rows of ``(T, 3)`` ``pose`` that are finite."""
     tt = np.asarray(t, dtype=np.float64)
@@ -157,10 +160,12 @@ def tum_lines(t: FloatArray, pose: FloatArray) -> list[str]:
     ok = np.isfinite(tt) & np.all(np.isfinite(p[:, :3]), axis=1)
     half = 0.5 * p[ok, 2]
     qz, qw = np.sin(half), np.cos(half)
-    return [
-        f"{a:.6f} {x:.6f} {y:.6f} 0 0 0 {z:.9f} {w:.9f}"
-        for a, x, y, z, w in zip(tt[ok], p[ok, 0], p[ok, 1], qz, qw, strict=True)
-    ]
+    rows = np.column_stack([tt[ok], p[ok, 0], p[ok, 1], qz, qw])
+    if len(rows) == 0:
+        return []
+    # one %-format over the whole table: about twice as fast as a format per line
+    text = "\n".join([_TUM_LINE] * len(rows)) % tuple(rows.ravel().tolist())
+    return text.split("\n")
 
 
 def write_tum(path: str | Path, t: FloatArray, pose: FloatArray) -> int:

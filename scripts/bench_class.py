@@ -27,23 +27,9 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from eval.grading.synthetic import write_class  # noqa: E402
+from eval.grading.synthetic import short_rubric, write_class  # noqa: E402
 
-RUBRIC = {
-    "name": "bench-class",
-    "import_time_limit": 60,
-    "defaults": {"particles": 100, "start": "known", "time_limit": 60, "memory_mb": 1024},
-    "tests": [
-        {
-            "name": "short run",
-            "dataset": {"name": "sim", "seed": 31, "n_steps": 300},
-            "metric": "ate_rmse",
-            "full_credit": 0.3,
-            "zero_credit": 1.5,
-            "points": 10,
-        }
-    ],
-}
+RUBRIC = short_rubric("bench-class")
 
 
 def grade(root: Path, out: Path, launcher: list[str], env: dict[str, str]) -> float:

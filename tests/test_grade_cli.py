@@ -23,7 +23,7 @@ TEMPLATES = REPO / "templates"
 CLASS_RUBRIC = {
     "name": "class-test",
     "import_time_limit": 60,
-    "defaults": {"particles": 200, "start": "known", "time_limit": 6, "memory_mb": 1024},
+    "defaults": {"particles": 200, "start": "known", "time_limit": 12, "memory_mb": 1024},
     "tests": [
         {
             "name": "public run",

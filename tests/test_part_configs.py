@@ -120,3 +120,27 @@ def test_a_new_resampler_is_one_function_and_one_yaml_file(
     assert out.metrics["pf_path"] == "numpy"  # no kernel for a user's function
     assert my_resampling.CALLS and set(my_resampling.CALLS) == {40}
     assert int(out.steps["resampled"].sum()) == len(my_resampling.CALLS)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ("estimator=pf", "particles=200"),
+        ("experiment=speed_lidar", "estimator=pf", "particles=200", "likelihood=mixture"),
+        ("experiment=lab3_ekf", "estimator=ukf"),
+        ("estimator=ekf", "recovery=respread"),
+    ],
+)
+def test_flat_nodes_build_the_parts_hydra_instantiate_builds(
+    overrides: tuple[str, ...], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # build() calls the target itself for a node without a nested _target_; forcing every node
+    # through hydra.utils.instantiate must give the same run, number for number
+    from eval import api
+
+    sim = ("dataset=sim", "dataset.n_steps=300", "start=known", "output.progress=false")
+    direct = api.run([*sim, *overrides])
+    monkeypatch.setattr(parts, "_nested_target", lambda value: True)
+    via_hydra = api.run([*sim, *overrides])
+    for key in ("path_rmse", "ate_rmse", "heading_rmse", "estimator", "motion", "measurement"):
+        assert direct.metrics[key] == via_hydra.metrics[key], key

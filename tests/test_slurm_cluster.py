@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from eval.grading.synthetic import write_class
+from eval.grading.synthetic import short_rubric, write_class
 from eval.results import load_metrics
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,21 +112,7 @@ def test_sweep_through_slurm_equals_the_local_launcher(
     assert _array_tasks(sl) == tasks
 
 
-RUBRIC = {
-    "name": "slurm-class",
-    "import_time_limit": 60,
-    "defaults": {"particles": 100, "start": "known", "time_limit": 30, "memory_mb": 1024},
-    "tests": [
-        {
-            "name": "short run",
-            "dataset": {"name": "sim", "seed": 31, "n_steps": 300},
-            "metric": "ate_rmse",
-            "full_credit": 0.3,
-            "zero_credit": 1.5,
-            "points": 10,
-        }
-    ],
-}
+RUBRIC = short_rubric("slurm-class", time_limit=30)
 
 
 @pytest.mark.slow

@@ -113,3 +113,31 @@ def test_umeyama_rotation_agrees_with_scipy_kabsch_on_noisy_points() -> None:
 def test_umeyama_needs_two_distinct_positions() -> None:
     with pytest.raises(ValueError, match="two distinct"):
         trajectory.umeyama_se2(np.ones((5, 2)), np.zeros((5, 2)))
+
+
+def test_tum_lines_of_no_finite_pose_is_empty_and_file_has_only_the_header(
+    tmp_path: Path,
+) -> None:
+    pose = np.full((3, 3), np.nan)
+    assert trajectory.tum_lines(np.arange(3.0), pose) == []
+    assert trajectory.write_tum(tmp_path / "e.tum", np.arange(3.0), pose) == 0
+    assert (tmp_path / "e.tum").read_text() == trajectory.TUM_HEADER + "\n"
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-1e6, 1e6), st.floats(-1e4, 1e4), st.floats(-1e4, 1e4), st.floats(-10, 10)
+        ),
+        max_size=30,
+    )
+)
+def test_tum_lines_equal_one_format_per_pose(rows: list[tuple[float, ...]]) -> None:
+    a = np.array(rows, dtype=np.float64).reshape(-1, 4)
+    lines = trajectory.tum_lines(a[:, 0], a[:, 1:])
+    expected = [
+        f"{t:.6f} {x:.6f} {y:.6f} 0 0 0 {math.sin(yaw / 2):.9f} {math.cos(yaw / 2):.9f}"
+        for t, x, y, yaw in rows
+    ]
+    assert lines == expected

@@ -1,18 +1,21 @@
 """A generated class: ``n`` submissions that are variants of ``templates/starter.py``.
 
-Recommended import: ``from eval.grading.synthetic import write_class``.
+Recommended import: ``from eval.grading.synthetic import short_rubric, write_class``.
 
 For trying the grading harness at scale (benchmarks, launcher checks) without real students:
 each submission is the starter with its own measurement noise, heading noise, resampler and
 extractor (a deterministic function of its index), so the grades spread over the rubric's
 range; ``broken_every=k`` makes every k-th submission raise in ``step`` (a fault the harness
 must record, not crash on). Every file also names its student, so no two are byte-identical.
+:func:`short_rubric` is a one-test rubric (a 300-step simulated run, 100 particles) that grades
+such a class in seconds per student.
 """
 
 from __future__ import annotations
 
 import itertools
 from pathlib import Path
+from typing import Any
 
 STARTER = Path(__file__).resolve().parents[2] / "templates" / "starter.py"
 
@@ -78,3 +81,28 @@ def write_class(folder: str | Path, n: int, *, broken_every: int = 0) -> list[st
         (out / f"{sid}.py").write_text(variant_source(i, broken=broken))
         ids.append(sid)
     return ids
+
+
+def short_rubric(name: str, *, time_limit: float = 60) -> dict[str, Any]:
+    """A one-test rubric for a generated class: a short simulated run, graded on ATE RMSE
+    (full credit at 0.3 m, none at 1.5 m), 100 particles, a known start."""
+    return {
+        "name": name,
+        "import_time_limit": 60,
+        "defaults": {
+            "particles": 100,
+            "start": "known",
+            "time_limit": time_limit,
+            "memory_mb": 1024,
+        },
+        "tests": [
+            {
+                "name": "short run",
+                "dataset": {"name": "sim", "seed": 31, "n_steps": 300},
+                "metric": "ate_rmse",
+                "full_credit": 0.3,
+                "zero_credit": 1.5,
+                "points": 10,
+            }
+        ],
+    }
