@@ -61,7 +61,7 @@ def one_batch(root: Path, cfgs: list[dict]) -> tuple[float, float]:
 def breakdown(root: Path, particles: int, n: int = 20) -> None:
     """Thread CPU time per run of each step outside the filter (median of ``n`` calls): less
     sensitive to other processes than wall time."""
-    from estimators.run import clean_rows, run_filter
+    from estimators.run import clean_all_rows, run_filter
     from eval import runner, wiring
     from eval.batch import _hydra_files
     from eval.results import save_run
@@ -84,12 +84,13 @@ def breakdown(root: Path, particles: int, n: int = 20) -> None:
             wiring.build_prior(cfg["start"], episode),
         ),
         "prepare (kernels, once warm)": est.prepare,
-        "clean measurement rows": lambda: [clean_rows(r) for r in episode.measurements],
+        "clean measurement rows": lambda: clean_all_rows(episode.measurements),
         "summarize (metrics, steps table)": lambda: runner.summarize(
             cfg, episode, fr, est.state_space.pose_indices
         ),
         "belief_arrays": lambda: runner.belief_arrays(episode, fr, est.state_space.pose_indices),
         "save_run (3 files)": lambda: save_run(result, root / "bd"),
+        "TUM files": lambda: runner.write_tum_files(result, root / "bd"),
         ".hydra files": lambda: _hydra_files(root / "bd", cfg, ["seed=0"]),
     }
     total = 0.0
