@@ -65,9 +65,8 @@ nav:
       - Use it from Python: how-to/python-api.md
       - Run the real datasets: how-to/real-datasets.md
       - Run large sweeps (resume, SLURM): how-to/sweeps.md
-      - Tune a filter: how-to/tuning.md
-      - Grade a class (rubrics, Gradescope): how-to/grading.md
       - Tune the noise on training data: how-to/tuning.md
+      - Grade a class (rubrics, Gradescope): how-to/grading.md
   - Reference:
       - Command-line apps: reference/apps.md
       - Configuration: reference/configs.md
@@ -85,10 +84,8 @@ nav:
       - Models and frames: explanation/models-and-frames.md
       - Where the report's equations are wrong: explanation/report-errata.md
       - Filter consistency (NEES, NIS): explanation/consistency.md
-      - Metrics and statistics: explanation/statistics.md
       - Metrics and statistics (RPE, intervals, paired tests): explanation/statistics.md
-      - Robustness: explanation/robustness.md
-      - Particle filter robustness techniques: explanation/pf-robustness.md
+      - Bad input, outliers and faults: explanation/robustness.md
       - A particle filter that does not lose the robot: explanation/pf-robustness.md
       - Why the compiled path is fast: explanation/compiled.md
       - The grader's threat model: explanation/grader-threat-model.md
