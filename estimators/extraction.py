@@ -191,7 +191,12 @@ def get(name: str) -> Extractor:
 
 def options(name: str) -> tuple[str, ...]:
     """The keyword-only options of the extractor ``name`` (e.g. ``("radius", "candidates")``)."""
-    sig = inspect.signature(get(name))
+    return _keyword_only(get(name))
+
+
+@functools.cache
+def _keyword_only(fn: Extractor) -> tuple[str, ...]:
+    sig = inspect.signature(fn)
     return tuple(p.name for p in sig.parameters.values() if p.kind is p.KEYWORD_ONLY)
 
 

@@ -105,19 +105,19 @@ def resolve(target: Any, section: str) -> Callable[..., Any]:
 
 def _memo(compute: Callable[[Any], Any]) -> Callable[[Any], Any]:
     """``compute(fn)`` remembered per ``fn`` (a sweep's batch builds the same parts hundreds of
-    times; ``inspect.signature`` and ``get_type_hints`` are most of a part's build time). An
-    unhashable ``fn`` is computed each time."""
+    times; ``inspect.signature`` and ``get_type_hints`` are most of a part's build time), for
+    classes and plain functions."""
     memo: dict[Any, Any] = {}
 
     @functools.wraps(compute)
     def wrapper(fn: Any) -> Any:
+        if not isinstance(fn, type | types.FunctionType):  # a partial, a bound method...: each
+            return compute(fn)  # is a new object, and keeping them would grow without bound
         try:
             return memo[fn]
         except KeyError:
             memo[fn] = value = compute(fn)
             return value
-        except TypeError:
-            return compute(fn)
 
     return wrapper
 

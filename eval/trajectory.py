@@ -172,7 +172,8 @@ def write_tum(path: str | Path, t: FloatArray, pose: FloatArray) -> int:
     """Write ``pose`` ``(T, 3)`` at times ``t`` as a TUM trajectory file (atomically); returns
     the number of poses written (rows with a missing value are left out)."""
     lines = tum_lines(t, pose)
-    atomic_write_text(path, "\n".join([TUM_HEADER, *lines]) + "\n")
+    # not flushed to disk one by one, like the run's other files (eval.results.save_run)
+    atomic_write_text(path, "\n".join([TUM_HEADER, *lines]) + "\n", fsync=False)
     return len(lines)
 
 
