@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -29,8 +30,18 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     system site-packages, so nothing is downloaded but the build backend)."""
     root = tmp_path_factory.mktemp("wheel")
     dist = root / "dist"
+    # built from a copy of the sources, so setuptools' build/ and *.egg-info stay out of the
+    # checkout (and nothing left in it can end up in the wheel)
+    source = root / "source"
+    shutil.copytree(
+        REPO,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".git", "outputs", "build", "*.egg-info", "__pycache__", ".*_cache", "site", ".venv"
+        ),
+    )
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(REPO)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(source)],
         capture_output=True,
         text=True,
         env=_env(),
