@@ -5,6 +5,7 @@ Recommended import: ``from eval.runner import run``.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -18,9 +19,11 @@ from datasets.types import Episode
 from estimators.run import FilterResult, run_filter
 from eval import interrupt, metrics, parts, trajectory, version, wiring
 from eval.results import RunResult, save_run
+from eval.settings import EvaluationSettings
 
-#: The ``evaluation`` settings a config may leave out (configs/config.yaml documents them).
-EVALUATION_DEFAULTS: dict[str, Any] = {"rpe_distance": 1.0, "rpe_time": 1.0, "align": False}
+#: The defaults of the ``evaluation`` settings a config may leave out
+#: (:class:`eval.settings.EvaluationSettings`).
+EVALUATION_DEFAULTS: dict[str, Any] = dataclasses.asdict(EvaluationSettings())
 
 
 def make_rng(seed: int) -> np.random.Generator:

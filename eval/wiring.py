@@ -32,12 +32,11 @@ from estimators.resetting import Resetting
 from estimators.tempering import Tempering
 from eval import builtin, parts
 from eval.parts import ConfigError
+from eval.settings import MAX_PARTICLES as MAX_PARTICLES  # the largest particle count
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.motion import seed_mean_speed
 
-#: Particle counts above this need more memory than a laptop has for the state arrays.
-MAX_PARTICLES = 50_000_000
 #: Memory model of a PF step (see :func:`particle_memory_bytes`): float64 working copies of the
 #: ``(N, d)`` particles (predicted, resampled, residuals for the covariance, motion temporaries)
 #: and of ``(N,)`` vectors (log-weights, weights, likelihoods, cumulative sum, uniforms,
@@ -462,16 +461,11 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     for group in ("resampler", "extractor"):
         if group in cfg:
             parts.function(group, cfg[group])
-    threshold = cfg.get("resample_threshold")
-    if threshold is not None and not (_is_number(threshold) and 0 < threshold <= 1):
-        raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
-    seed = cfg.get("seed")
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
-    output = cfg.get("output") or {}
-    every = output.get("snapshot_every", 50)
-    if not isinstance(every, int) or isinstance(every, bool) or every < 0:
-        raise ConfigError(f"output.snapshot_every must be an integer >= 0, got {every!r}")
+    from eval.settings import run_settings
+
+    if "seed" not in cfg:
+        raise ConfigError("seed must be an integer >= 0, got None")
+    run_settings(cfg)  # particles, seed, resample_threshold, evaluation, output
     if uses_particles(cfg["estimator"]):
         particles = _check_particles(cfg.get("particles"))
         build_pf_techniques(cfg.get("pf"), particles)
