@@ -7,8 +7,8 @@ import dataclasses
 from typing import Any
 
 import pytest
-
 from composed import config
+
 from eval.parts import ConfigError
 from eval.settings import (
     KEYS,
