@@ -36,7 +36,7 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
   ``robot`` for ``mrclam``, ``seed`` for ``sim``, ``path`` for ``csv`` and ``e205``);
   ``range(0,5)`` is accepted too;
 * ``seeds=0,1,2,3`` (filter seeds per training run), ``test_seeds=range(0,10)``;
-* ``trials=25``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
+* ``trials=20``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
 * ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
 * ``jobs=1`` (trials at a time, in parallel processes with ``jobs=2``);
 * ``markdown=FILE``: also write a results page (command, machine, tables) for docs/results/;
@@ -99,7 +99,7 @@ class TuneArgs:
     test: list[str]
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2, 3])
     test_seeds: list[int] = field(default_factory=lambda: list(range(10)))
-    trials: int = 25
+    trials: int = 20
     objective: str = "auto"
     out: Path | None = None
     dataset_key: str | None = None
