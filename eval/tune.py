@@ -40,7 +40,8 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
 * ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
 * ``jobs=1`` (trials at a time, in parallel processes with ``jobs=2``);
 * ``markdown=FILE``: also write a results page (command, machine, tables) for docs/results/;
-* ``out=outputs/tune/<time>`` (an existing directory resumes: finished held-out runs are kept).
+* ``out=outputs/tune/<time>`` (an existing directory resumes: an estimator finished with the same
+  config and arguments is reused from ``OUT/<est>/result.json``, finished held-out runs are kept).
 
 Exit codes: 0 done; 2 bad input (unknown argument, no search space for the models, a dataset
 or config that does not load); 130 interrupted.
@@ -865,6 +866,64 @@ def write_results_markdown(
 # -- main -----------------------------------------------------------------------------------------
 
 
+RESULT = "result.json"
+
+
+def fingerprint(estimator: str, args: TuneArgs, cfg: dict[str, Any], objective: str) -> str:
+    """What an estimator's result depends on: its resolved config and the tuner's arguments."""
+    import hashlib
+
+    what = {
+        "estimator": estimator,
+        "cfg": cfg,
+        "objective": objective,
+        **{
+            k: getattr(args, k)
+            for k in (
+                "train",
+                "test",
+                "seeds",
+                "test_seeds",
+                "trials",
+                "sampler_seed",
+                "top",
+                "recheck",
+                "dataset_key",
+            )
+        },
+    }
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def save_result(path: Path, r: EstimatorResult, stamp: str) -> None:
+    """``OUT/<est>/result.json``: the finished estimator, reused by a rerun with the same
+    config and arguments (e.g. after tuning the estimators one per command)."""
+    from datasets.atomic import atomic_write_text
+
+    data = {k: getattr(r, k) for k in r.__dataclass_fields__ if k != "selection"}
+    data["preset"] = str(r.preset)
+    data["selection"] = r.selection.__dict__
+    atomic_write_text(
+        path, json.dumps({"fingerprint": stamp, "result": data}, indent=1, default=str) + "\n"
+    )
+
+
+def load_result(path: Path, stamp: str) -> EstimatorResult | None:
+    """The saved result at ``path`` if it was made with the same fingerprint, else ``None``."""
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+        if doc.get("fingerprint") != stamp:
+            return None
+        data = dict(doc["result"])
+        data["preset"] = Path(data["preset"])
+        data["selection"] = Selection(**data["selection"])
+        return EstimatorResult(**data)
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+
+
 def cpu_seconds() -> float:
     """CPU time of this process and its finished children (user + system), in seconds."""
     t = os.times()
@@ -890,6 +949,10 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
     train = dataset_entries(args.train, key)
     test = dataset_entries(args.test, key)
     objective = choose_objective(args.objective, base.cfg, train[0])
+    stamp = fingerprint(estimator, args, base.cfg, objective)
+    done = load_result(out / estimator / RESULT, stamp)
+    if done is not None:
+        return done
     t0, c0 = time.perf_counter(), cpu_seconds()
     quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
     defaults = {k: get_key(base.cfg, k) for k in space}
@@ -946,7 +1009,7 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         heldout_runs(
             label, base.cfg, params, base.overrides, test, args.test_seeds, out / "heldout"
         )
-    return EstimatorResult(
+    result = EstimatorResult(
         estimator=estimator,
         objective=objective,
         space=space,
@@ -964,6 +1027,8 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         search_cpu=search_cpu,
         heldout_cpu=cpu_seconds() - c1,
     )
+    save_result(out / estimator / RESULT, result, stamp)
+    return result
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -975,9 +1040,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = args.out or Path("outputs") / "tune" / stamp
         out.mkdir(parents=True, exist_ok=True)
         results = []
+        inside_s = inside_cpu = 0.0
         for est in args.estimators:
             print(f"tuning {est} ({args.trials} trials)...", flush=True)
+            w, c = time.perf_counter(), cpu_seconds()
             r = tune_one(est, args, out)
+            inside_s += time.perf_counter() - w
+            inside_cpu += cpu_seconds() - c
             print(
                 f"  {est}: train {r.objective} {r.train_default:.4f} -> best trial "
                 f"{r.train_best:.4f}; {_decision(r)}; search {r.search_s:.0f} s "
@@ -989,7 +1058,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from eval.report import write_report
 
         write_report(out / "heldout")
-        total_s, total_cpu = time.perf_counter() - t0, cpu_seconds() - c0
+        # the recipe's time: every estimator's own (also one finished by an earlier command with
+        # the same arguments) plus this command's reading, reports and pages
+        total_s = sum(x.search_s + x.heldout_s for x in results) + (
+            time.perf_counter() - t0 - inside_s
+        )
+        total_cpu = sum(x.search_cpu + x.heldout_cpu for x in results) + (
+            cpu_seconds() - c0 - inside_cpu
+        )
         path, doc = write_tune_report(out, results, args, total_s, total_cpu)
         if args.markdown is not None:
             write_results_markdown(args.markdown, doc, args, total_s, total_cpu)

@@ -344,6 +344,26 @@ def test_tiny_tuning_end_to_end(tmp_path: Path) -> None:
     report = (out / "tune_report.md").read_text()
     assert "## Default against tuned, held-out data" in report
     assert (out / "heldout" / "report.md").is_file()
+    # the same command again reuses the finished estimator: no new search, same report figures
+    log = out / "ekf" / "search" / "search.log"
+    searched = log.stat().st_mtime_ns
+    same = run_tune(
+        "estimator=ekf",
+        "dataset=sim",
+        "dataset.n_steps=300",
+        "start=known",
+        "train=0",
+        "test=5",
+        "trials=3",
+        "seeds=0",
+        "test_seeds=0,1",
+        f"out={out}",
+        cwd=tmp_path,
+    )
+    assert same.returncode == 0, same.stderr[-2000:]
+    assert log.stat().st_mtime_ns == searched
+    saved = json.loads((out / "ekf" / "result.json").read_text())["result"]
+    assert saved["search_cpu"] > 0 and saved["selection"]["deterministic"] is True
     # repeating the command keeps the finished held-out runs of an unchanged configuration
     kept = out / "heldout" / "ekf-default" / "test0_seed0" / "metrics.json"
     before = kept.stat().st_mtime_ns
