@@ -94,4 +94,5 @@ nav:
       - Accuracy (simulated): results/accuracy.md
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
+      - Tuning (simulated): results/tuning-sim.md
       - Speed: results/speed.md
