@@ -67,6 +67,11 @@ pf:
     threshold: 20.0      # nats by which measurement-drawn states must explain the data better
     probe: 100           # states drawn from the measurement for that test
     heading_std: 0.0     # rad added to the headings of states drawn at a reset
+    # Averaged trigger (augmented MCL's short/long averages, of the probe's advantage): also
+    # reset while its short-term average exceeds the long-term one by average_drop nats.
+    average_drop: null   # nats; null = the per-step threshold only
+    alpha_fast: 0.1      # smoothing factor of the short-term average
+    alpha_slow: 0.01     # smoothing factor of the long-term average
   # Linearised optimal proposal (Doucet et al. 2000): each particle drawn from its own EKF
   # update towards the measurement, weighted exactly. Gaussian-noise motion models only.
   proposal:

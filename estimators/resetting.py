@@ -27,6 +27,18 @@ with the same update like every other particle):
   measurement, and ``reset_fraction`` of its particles are replaced by states drawn from the
   measurement. A converged, consistent cloud loses a few nats against the probe; a lost one
   hundreds, so the threshold separates the two.
+* **Averaged trigger** (``average_drop``, with ``reset=True``): a cloud that has drifted off
+  the data by a few centimetres loses only a few nats per reading, too few for the per-step
+  threshold, but it loses them at every reading. As in augmented MCL (Thrun, Burgard and Fox,
+  *Probabilistic Robotics*, 2005, table 8.3) a short-term and a long-term average of the
+  evidence are kept, here of the probe's advantage ``gap = probe fit - cloud fit`` (nats; the
+  probe removes what the plain likelihood average would confuse with inconsistency: how
+  informative each measurement is, or how many rows it has). The short-term average follows
+  ``alpha_fast``, the long-term one ``alpha_slow`` and learns the gap of a consistent cloud
+  (it is not updated while the trigger holds). When the short-term average exceeds the
+  long-term one by more than ``average_drop`` nats the cloud is reset as above, and the
+  short-term average restarts from the long-term one (so one drift gives one reset, and
+  another only if the gap stays high).
 """
 
 from __future__ import annotations
@@ -67,6 +79,12 @@ class Resetting:
         States drawn from the measurement for the test (>= 1).
     heading_std : float
         Standard deviation (rad) added to the headings of the states drawn at a reset (>= 0).
+    average_drop : float or None
+        Nats by which the short-term average of the probe's advantage must exceed the
+        long-term one to reset (> 0); ``None``: only the per-step ``threshold``.
+    alpha_fast, alpha_slow : float
+        Smoothing factors of the short- and long-term averages, ``0 < alpha_slow <
+        alpha_fast <= 1``.
     """
 
     init_fraction: float = 0.0
@@ -75,7 +93,12 @@ class Resetting:
     threshold: float = 20.0
     probe: int = 100
     heading_std: float = 0.0
+    average_drop: float | None = None
+    alpha_fast: float = 0.1
+    alpha_slow: float = 0.01
     _pending_init: bool = field(init=False, default=False, repr=False)
+    _fast: float = field(init=False, default=math.nan, repr=False)
+    _slow: float = field(init=False, default=math.nan, repr=False)
 
     def __post_init__(self) -> None:
         if not 0 <= self.init_fraction <= 1:
@@ -92,6 +115,17 @@ class Resetting:
             raise EstimationError(f"resetting.probe must be an integer >= 1, got {self.probe!r}")
         if not (math.isfinite(self.heading_std) and self.heading_std >= 0):
             raise EstimationError(f"resetting.heading_std must be >= 0 rad, got {self.heading_std}")
+        if self.average_drop is not None and not (
+            math.isfinite(self.average_drop) and self.average_drop > 0
+        ):
+            raise EstimationError(
+                f"resetting.average_drop must be > 0 nats or null, got {self.average_drop}"
+            )
+        if not 0 < self.alpha_slow < self.alpha_fast <= 1:
+            raise EstimationError(
+                "resetting: need 0 < alpha_slow < alpha_fast <= 1, got "
+                f"alpha_slow={self.alpha_slow}, alpha_fast={self.alpha_fast}"
+            )
 
     @property
     def active(self) -> bool:
@@ -99,8 +133,24 @@ class Resetting:
         return self.init_fraction > 0 or self.reset
 
     def start(self, unknown_start: bool) -> None:
-        """Arm the initialisation for an unknown start (called by the PF's ``reset``)."""
+        """Arm the initialisation for an unknown start and forget the averages (called by the
+        PF's ``reset``)."""
         self._pending_init = unknown_start and self.init_fraction > 0
+        self._fast = self._slow = math.nan
+
+    def _drifting(self, gap: float) -> bool:
+        """Update the averages with this update's ``gap``; whether the averaged trigger fires."""
+        if self.average_drop is None or not math.isfinite(gap):
+            return False
+        if not math.isfinite(self._slow):
+            self._fast = self._slow = gap
+            return False
+        self._fast += self.alpha_fast * (gap - self._fast)
+        if self._fast - self._slow > self.average_drop:
+            self._fast = self._slow
+            return True
+        self._slow += self.alpha_slow * (gap - self._slow)
+        return False
 
     def _draw(
         self,
@@ -156,8 +206,12 @@ class Resetting:
             ll_probe = measurement.log_likelihood(rows, probe)
             probe_fit = log_sum_exp(ll_probe) - math.log(self.probe)
             cloud_fit = log_sum_exp(np.log(np.maximum(w, 1e-300)) + log_lik)
-            if not probe_fit - cloud_fit > self.threshold:
+            gap = probe_fit - cloud_fit
+            drifting = self._drifting(gap)
+            if not (gap > self.threshold or drifting):
                 return particles, log_lik, None
+            if gap > self.threshold and math.isfinite(self._slow):
+                self._fast = self._slow
             count = max(1, round(self.reset_fraction * n))
             idx = rng.choice(n, size=count, replace=False)
         else:

@@ -1,6 +1,7 @@
 """Measure the particle filter's robustness goals over seeds and print a table.
 
-Run ``python -m eval.robustness [--quick] [--only NAME ...] [--jobs 1]``. Each row is one
+Run ``python -m eval.robustness [--quick] [--only NAME ...] [--seeds A..B] [--data-seeds A..B]
+[--markdown FILE]``. Each row is one
 scenario: a config (Hydra overrides, exactly what ``python -m eval`` takes) run over datasets and
 filter seeds, the PF beside the EKF on the *same* episodes. Runs happen in this process (the
 episode is built once per dataset, nothing is written to disk); the metrics are those of
@@ -22,7 +23,13 @@ Scenarios (``--only`` takes these names):
 * ``mrclam-unknown``: Robot1, ``start=unknown``, seeds 0-9: time to converge (error under
   0.5 m for 10 s).
 
-``--quick`` uses fewer seeds (for a smoke test, not for the documented figures).
+``--quick`` uses fewer seeds (for a smoke test, not for the documented figures). ``--seeds A..B``
+replaces every scenario's filter seeds (e.g. ``10..19``: seeds no setting was chosen on) and
+``--data-seeds A..B`` the simulated runs' dataset seeds; ``--pf KEY=VALUE ...`` adds overrides
+to every PF run (to measure a variant: ``--pf pf.resetting.average_drop=null``).
+``--markdown FILE`` writes the table as a results page (command, date, machine;
+:mod:`eval.resultsdoc`). Exit codes: 0 done (whether or not the goals are met; the table
+says), 2 bad arguments.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ import numpy as np
 from datasets.types import Episode
 from estimators.run import run_filter
 from eval import runner, wiring
+from eval.resultsdoc import command_line, write_results_page
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 LAB_LOGS = ("2020_2_26__16_59_7_filtered.csv", "2020_2_26__17_21_59_filtered.csv")
@@ -90,6 +98,35 @@ def run_metrics(overrides: Sequence[str], keep_steps: bool = False) -> dict[str,
     return m
 
 
+@dataclass(frozen=True)
+class Options:
+    """Which seeds the scenarios run: ``quick`` (fewer), or explicit filter / dataset seeds."""
+
+    quick: bool = False
+    seeds: range | None = None
+    data_seeds: range | None = None
+    pf: tuple[str, ...] = ()
+
+    def filter_seeds(self, full: int, quick: int) -> range:
+        """The filter seeds: ``seeds`` if given, else ``0..full-1`` (``0..quick-1`` quick)."""
+        if self.seeds is not None:
+            return self.seeds
+        return range(quick) if self.quick else range(full)
+
+
+def seed_range(text: str) -> range:
+    """``"A..B"`` (or one integer ``"A"``) as ``range(A, B + 1)``; ``ValueError`` otherwise."""
+    lo, sep, hi = text.partition("..")
+    a, b = int(lo), int(hi) if sep else int(lo)
+    if a < 0 or b < a:
+        raise ValueError(f"expected A..B with 0 <= A <= B, got {text!r}")
+    return range(a, b + 1)
+
+
+def _span(seeds: range) -> str:
+    return f"{seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
+
+
 @dataclass
 class Row:
     """One line of the table: what was measured, the figure, the goal, whether it holds."""
@@ -120,27 +157,37 @@ def sim_runs(
     return pf, ekf
 
 
-def _sim_seeds(quick: bool) -> tuple[range, range]:
-    return (range(2), range(3)) if quick else (range(5), range(10))
+def _sim_seeds(opts: Options) -> tuple[range, range]:
+    ds = opts.data_seeds or (range(2) if opts.quick else range(5))
+    return ds, opts.filter_seeds(10, 3)
 
 
-def _sim_command(start: str, quick: bool) -> str:
-    ds, fs = _sim_seeds(quick)
+def _sim_command(start: str, opts: Options) -> str:
+    ds, fs = _sim_seeds(opts)
     return (
         f"experiment=speed_lidar estimator=pf start={start} dataset=sim "
-        f"dataset.seed={min(ds)}..{max(ds)} seed={min(fs)}..{max(fs)}"
+        f"dataset.seed={_span(ds)} seed={_span(fs)}"
     )
 
 
-def scenario_sim_unknown(quick: bool) -> list[Row]:
-    ds, fs = _sim_seeds(quick)
-    cmd = _sim_command("unknown", quick)
-    pf, ekf = sim_runs("unknown", ds, fs)
+def scenario_sim_unknown(opts: Options) -> list[Row]:
+    ds, fs = _sim_seeds(opts)
+    cmd = _sim_command("unknown", opts)
+    pf, ekf = sim_runs("unknown", ds, fs, opts.pf)
     ate = [m["ate_rmse"] for m in pf]
     ekf_mean = statistics.fmean(m["ate_rmse"] for m in ekf)
     pf_mean = statistics.fmean(ate)
+    worst = int(np.argmax(ate))
+    where = f"dataset.seed={ds[worst // len(fs)]} seed={fs[worst % len(fs)]}"
     return [
-        Row("sim-unknown", f"worst ATE {_fmt(max(ate))} m", "<= 0.15 m", max(ate) <= 0.15, cmd),
+        Row(
+            "sim-unknown",
+            f"worst ATE {_fmt(max(ate))} m ({where}); "
+            f"{sum(a <= 0.15 for a in ate)} of {len(ate)} runs <= 0.15 m",
+            "<= 0.15 m",
+            max(ate) <= 0.15,
+            cmd,
+        ),
         Row(
             "sim-unknown",
             f"mean ATE {_fmt(pf_mean)} / EKF {_fmt(ekf_mean)} = {pf_mean / ekf_mean:.3f}x",
@@ -151,10 +198,10 @@ def scenario_sim_unknown(quick: bool) -> list[Row]:
     ]
 
 
-def scenario_sim_known(quick: bool) -> list[Row]:
-    ds, fs = _sim_seeds(quick)
-    cmd = _sim_command("known", quick)
-    pf, ekf = sim_runs("known", ds, fs)
+def scenario_sim_known(opts: Options) -> list[Row]:
+    ds, fs = _sim_seeds(opts)
+    cmd = _sim_command("known", opts)
+    pf, ekf = sim_runs("known", ds, fs, opts.pf)
     ekf_mean = statistics.fmean(m["ate_rmse"] for m in ekf)
     pf_mean = statistics.fmean(m["ate_rmse"] for m in pf)
     inside = [m["nees_in_bounds"] for m in pf]
@@ -178,8 +225,8 @@ def scenario_sim_known(quick: bool) -> list[Row]:
     ]
 
 
-def scenario_lab(quick: bool) -> list[Row]:
-    fs = range(3) if quick else range(10)
+def scenario_lab(opts: Options) -> list[Row]:
+    fs = opts.filter_seeds(10, 3)
     rows: list[Row] = []
     for log in LAB_LOGS:
         path = SHARED / "hmc_e205_pylon_square" / log
@@ -188,24 +235,25 @@ def scenario_lab(quick: bool) -> list[Row]:
             continue
         base = ["experiment=speed_lidar", "dataset=e205", f"dataset.path={path}"]
         ekf = run_metrics([*base, "estimator=ekf"])["path_rmse"]
-        pf = [run_metrics([*base, "estimator=pf", f"seed={s}"])["path_rmse"] for s in fs]
+        pf = [run_metrics([*base, "estimator=pf", f"seed={s}", *opts.pf])["path_rmse"] for s in fs]
         worst = max(pf)
         rows.append(
             Row(
                 "lab-logs",
                 f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
-                f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst)",
+                f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst); "
+                f"per seed {', '.join(f'{v / ekf:.3f}' for v in pf)}x",
                 "<= 1.10x every seed",
                 worst <= 1.10 * ekf,
                 f"experiment=speed_lidar estimator=pf dataset=e205 dataset.path=.../{log} "
-                f"seed={min(fs)}..{max(fs)}",
+                f"seed={_span(fs)}",
             )
         )
     return rows
 
 
-def scenario_lab3_pf(quick: bool) -> list[Row]:
-    fs = range(2) if quick else range(5)
+def scenario_lab3_pf(opts: Options) -> list[Row]:
+    fs = opts.filter_seeds(5, 2)
     rows: list[Row] = []
     for log in LAB_LOGS:
         path = SHARED / "hmc_e205_pylon_square" / log
@@ -214,7 +262,7 @@ def scenario_lab3_pf(quick: bool) -> list[Row]:
             continue
         base = ["experiment=lab3_ekf", "dataset=e205", f"dataset.path={path}"]
         ekf = run_metrics(base)["path_rmse"]
-        pf = [run_metrics([*base, "estimator=pf", f"seed={s}"])["path_rmse"] for s in fs]
+        pf = [run_metrics([*base, "estimator=pf", f"seed={s}", *opts.pf])["path_rmse"] for s in fs]
         worst = max(pf)
         rows.append(
             Row(
@@ -224,20 +272,23 @@ def scenario_lab3_pf(quick: bool) -> list[Row]:
                 "(no goal; EKF for reference)",
                 True,
                 f"experiment=lab3_ekf estimator=pf dataset=e205 dataset.path=.../{log} "
-                f"seed={min(fs)}..{max(fs)}",
+                f"seed={_span(fs)}",
             )
         )
     return rows
 
 
-def scenario_lab4(quick: bool) -> list[Row]:
-    fs = range(3) if quick else range(10)
+def scenario_lab4(opts: Options) -> list[Row]:
+    fs = opts.filter_seeds(10, 3)
     path = SHARED / "hmc_e205_pylon_square" / LAB_LOGS[0]
     if not path.exists():
         return [Row("lab4-report", f"{LAB_LOGS[0]}: not found", "-", False, "-")]
     base = ["experiment=lab4_report", "dataset=e205", f"dataset.path={path}"]
-    pf = [run_metrics([*base, "estimator.compiled=false", f"seed={s}"])["path_rmse"] for s in fs]
-    mean, sd = statistics.fmean(pf), statistics.stdev(pf)
+    pf = [
+        run_metrics([*base, "estimator.compiled=false", f"seed={s}", *opts.pf])["path_rmse"]
+        for s in fs
+    ]
+    mean, sd = statistics.fmean(pf), (statistics.stdev(pf) if len(pf) > 1 else 0.0)
     return [
         Row(
             "lab4-report",
@@ -245,20 +296,21 @@ def scenario_lab4(quick: bool) -> list[Row]:
             "within 0.03 m of 0.2041",
             abs(mean - 0.2041) < 0.03,
             f"experiment=lab4_report dataset=e205 dataset.path=.../{LAB_LOGS[0]} "
-            f"estimator.compiled=false seed={min(fs)}..{max(fs)}",
+            f"estimator.compiled=false seed={_span(fs)}",
         )
     ]
 
 
-def scenario_mrclam(quick: bool) -> list[Row]:
+def scenario_mrclam(opts: Options) -> list[Row]:
     root = SHARED / "MRCLAM_Dataset6"
     if not root.exists():
         return [Row("mrclam", "MRCLAM_Dataset6 not found", "-", False, "-")]
     rows: list[Row] = []
-    robots = range(1, 3) if quick else range(1, 6)
+    robots = range(1, 3) if opts.quick else range(1, 6)
+    seed = opts.seeds[0] if opts.seeds is not None else 0
     for r in robots:
         base = ["experiment=mrclam", f"dataset.root={root}", f"dataset.robot={r}"]
-        pf = run_metrics([*base, "estimator=pf"])["ate_rmse"]
+        pf = run_metrics([*base, "estimator=pf", f"seed={seed}", *opts.pf])["ate_rmse"]
         ekf = run_metrics([*base, "estimator=ekf"])["ate_rmse"]
         goal = "<= EKF" + (" and <= 0.14 m" if r == 1 else "")
         ok = pf <= ekf and (r != 1 or pf <= 0.14)
@@ -268,29 +320,32 @@ def scenario_mrclam(quick: bool) -> list[Row]:
                 f"Robot{r}: PF ATE {_fmt(pf)} / EKF {_fmt(ekf)}",
                 goal,
                 ok,
-                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf",
+                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={seed}",
             )
         )
     return rows
 
 
-def scenario_mrclam_unknown(quick: bool) -> list[Row]:
+def scenario_mrclam_unknown(opts: Options) -> list[Row]:
     root = SHARED / "MRCLAM_Dataset6"
     if not root.exists():
         return [Row("mrclam-unknown", "MRCLAM_Dataset6 not found", "-", False, "-")]
-    fs = range(3) if quick else range(10)
+    fs = opts.filter_seeds(10, 3)
     base = ["experiment=mrclam", f"dataset.root={root}", "dataset.robot=1", "start=unknown"]
-    conv = [run_metrics([*base, "estimator=pf", f"seed={s}"])["converged_after_s"] for s in fs]
+    conv = [
+        run_metrics([*base, "estimator=pf", f"seed={s}", *opts.pf])["converged_after_s"] for s in fs
+    ]
     worst = max(c if np.isfinite(c) else np.inf for c in conv)
     return [
         Row(
             "mrclam-unknown",
             "Robot1 converged after (s): "
-            + ", ".join("never" if not np.isfinite(c) else f"{c:.1f}" for c in conv),
+            + ", ".join("never" if not np.isfinite(c) else f"{c:.1f}" for c in conv)
+            + f"; {sum(bool(np.isfinite(c) and c <= 30.0) for c in conv)} of {len(conv)} "
+            "within 30 s",
             "<= 30 s every seed",
             worst <= 30.0,
-            f"experiment=mrclam dataset.robot=1 start=unknown estimator=pf "
-            f"seed={min(fs)}..{max(fs)}",
+            f"experiment=mrclam dataset.robot=1 start=unknown estimator=pf seed={_span(fs)}",
         )
     ]
 
@@ -319,16 +374,45 @@ def format_table(rows: Sequence[Row]) -> str:
     return "\n".join(lines)
 
 
+PAGE_TITLE = "Particle filter robustness goals"
+PAGE_INTRO = (
+    "Each row runs one goal of the particle filter's robustness techniques "
+    "([how they work](../explanation/pf-robustness.md)) over its seeds, the PF beside the EKF "
+    "on the same episodes, 1000 particles. The last column is the `python -m eval` "
+    "configuration of the row; `dataset.path=...` is a log of `hmc_e205_pylon_square`."
+)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(
-        prog="python -m eval.robustness", description=__doc__.split("\n")[0]
+        prog="python -m eval.robustness",
+        description=__doc__.split("\n")[0],
+        epilog="exit codes: 0 done (the table says which goals are met), 2 bad arguments",
     )
     ap.add_argument("--quick", action="store_true", help="fewer seeds (a smoke test)")
     ap.add_argument("--only", nargs="*", choices=sorted(SCENARIOS), help="scenarios to run")
+    ap.add_argument("--seeds", default=None, help="filter seeds A..B of every scenario")
+    ap.add_argument("--data-seeds", default=None, help="dataset seeds A..B of the simulated runs")
+    ap.add_argument("--pf", nargs="*", default=[], help="extra overrides of every PF run")
+    ap.add_argument("--markdown", type=Path, default=None, help="write a results page")
     args = ap.parse_args(argv)
+    try:
+        opts = Options(
+            quick=args.quick,
+            seeds=None if args.seeds is None else seed_range(args.seeds),
+            data_seeds=None if args.data_seeds is None else seed_range(args.data_seeds),
+            pf=tuple(args.pf),
+        )
+    except ValueError as exc:
+        print(f"error: --seeds/--data-seeds: {exc}", file=sys.stderr)
+        return 2
     rows: list[Row] = []
     for name in args.only or list(SCENARIOS):
-        new = SCENARIOS[name](args.quick)
+        new = SCENARIOS[name](opts)
+        for r in new:
+            if opts.pf and r.command != "-":
+                r.command = " ".join([r.command, *opts.pf])
         rows.extend(new)
         for r in new:
             print(
@@ -336,7 +420,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-    print(format_table(rows))
+    table = format_table(rows)
+    print(table)
+    if args.markdown is not None:
+        write_results_page(
+            args.markdown,
+            PAGE_TITLE,
+            command_line("eval.robustness", argv),
+            [PAGE_INTRO],
+            table.splitlines(),
+        )
     return 0
 
 
