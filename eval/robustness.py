@@ -206,10 +206,13 @@ def scenario_sim_known(opts: Options) -> list[Row]:
     pf_mean = statistics.fmean(m["ate_rmse"] for m in pf)
     inside = [m["nees_in_bounds"] for m in pf]
     ekf_inside = statistics.fmean(m["nees_in_bounds"] for m in ekf)
+    resets = [int(m.get("recoveries") or 0) for m in pf]
     return [
         Row(
             "sim-known",
-            f"mean ATE {_fmt(pf_mean)} / EKF {_fmt(ekf_mean)} = {pf_mean / ekf_mean:.3f}x",
+            f"mean ATE {_fmt(pf_mean)} / EKF {_fmt(ekf_mean)} = {pf_mean / ekf_mean:.3f}x; "
+            f"resets per run (the models are right: none needed) mean "
+            f"{statistics.fmean(resets):.2f}, most {max(resets)}",
             "<= 1.05x",
             pf_mean <= 1.05 * ekf_mean,
             cmd,

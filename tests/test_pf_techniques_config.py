@@ -26,7 +26,7 @@ def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
     for overrides in ((), ("experiment=lab4_report",)):
         pf = _pf(*overrides)
         assert pf.regularisation is None and pf.tempering is None
-        assert pf.kld is None and pf.resetting is None
+        assert pf.kld is None and pf.resetting is None and pf.proposal is None
 
 
 def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
@@ -35,6 +35,7 @@ def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
     assert pf.proposal == LinearisedProposal()
     assert isinstance(pf.resetting, Resetting)
     assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
+    assert pf.resetting.average_drop == 3.0
     assert pf.tempering is None and pf.kld is None
     assert not pf.uses_compiled
 
