@@ -97,4 +97,5 @@ nav:
       - Accuracy (simulated): results/accuracy.md
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
+      - PF robustness goals: results/robustness.md
       - Speed: results/speed.md
