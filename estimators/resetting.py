@@ -34,11 +34,14 @@ with the same update like every other particle):
   evidence are kept, here of the probe's advantage ``gap = probe fit - cloud fit`` (nats; the
   probe removes what the plain likelihood average would confuse with inconsistency: how
   informative each measurement is, or how many rows it has). The short-term average follows
-  ``alpha_fast``, the long-term one ``alpha_slow`` and learns the gap of a consistent cloud
-  (it is not updated while the trigger holds). When the short-term average exceeds the
-  long-term one by more than ``average_drop`` nats the cloud is reset as above, and the
-  short-term average restarts from the long-term one (so one drift gives one reset, and
-  another only if the gap stays high).
+  ``alpha_fast``, the long-term one ``alpha_slow`` and learns the gap of a consistent cloud:
+  a reading that fires either trigger stays out of it, and until ``1 / alpha`` readings are
+  in, each average is the plain mean (so the first readings do not linger in it). When the
+  short-term average exceeds the long-term one by more than ``average_drop`` nats the cloud
+  is reset as above, and the short-term average restarts from the long-term one (so one
+  drift gives one reset, and another only if the gap stays high). A single reading that no
+  state explains (an outlier) moves the short-term average by ``alpha_fast`` of its gap
+  only, so it resets the cloud only if it also passes the per-step ``threshold``.
 """
 
 from __future__ import annotations
@@ -99,6 +102,7 @@ class Resetting:
     _pending_init: bool = field(init=False, default=False, repr=False)
     _fast: float = field(init=False, default=math.nan, repr=False)
     _slow: float = field(init=False, default=math.nan, repr=False)
+    _count: int = field(init=False, default=0, repr=False)
 
     def __post_init__(self) -> None:
         if not 0 <= self.init_fraction <= 1:
@@ -137,19 +141,29 @@ class Resetting:
         PF's ``reset``)."""
         self._pending_init = unknown_start and self.init_fraction > 0
         self._fast = self._slow = math.nan
+        self._count = 0
 
     def _drifting(self, gap: float) -> bool:
-        """Update the averages with this update's ``gap``; whether the averaged trigger fires."""
+        """Update the averages with this update's ``gap``; whether the averaged trigger fires.
+
+        Both start at the first gap and take the ``k``-th with weight ``max(alpha, 1 / k)``
+        (plain means until ``1 / alpha`` gaps are in, so the first gaps do not linger in the
+        long-term average for ``1 / alpha_slow`` updates, and the two agree until the
+        short-term one has ``1 / alpha_fast`` gaps). A gap that fires the trigger does not
+        enter the long-term average, and the short-term one restarts from it.
+        """
         if self.average_drop is None or not math.isfinite(gap):
             return False
-        if not math.isfinite(self._slow):
+        self._count += 1
+        if self._count == 1:
             self._fast = self._slow = gap
             return False
-        self._fast += self.alpha_fast * (gap - self._fast)
-        if self._fast - self._slow > self.average_drop:
+        fast = self._fast + max(self.alpha_fast, 1.0 / self._count) * (gap - self._fast)
+        slow = self._slow + max(self.alpha_slow, 1.0 / self._count) * (gap - self._slow)
+        if fast - slow > self.average_drop:
             self._fast = self._slow
             return True
-        self._slow += self.alpha_slow * (gap - self._slow)
+        self._fast, self._slow = fast, slow
         return False
 
     def _draw(
@@ -207,11 +221,12 @@ class Resetting:
             probe_fit = log_sum_exp(ll_probe) - math.log(self.probe)
             cloud_fit = log_sum_exp(np.log(np.maximum(w, 1e-300)) + log_lik)
             gap = probe_fit - cloud_fit
-            drifting = self._drifting(gap)
-            if not (gap > self.threshold or drifting):
-                return particles, log_lik, None
-            if gap > self.threshold and math.isfinite(self._slow):
+            if gap > self.threshold:
+                # A lost cloud: reset now; the reading says nothing about a consistent
+                # cloud's gap, so it stays out of the averages (the short one restarts).
                 self._fast = self._slow
+            elif not self._drifting(gap):
+                return particles, log_lik, None
             count = max(1, round(self.reset_fraction * n))
             idx = rng.choice(n, size=count, replace=False)
         else:

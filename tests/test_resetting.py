@@ -117,7 +117,7 @@ def test_reset_fires_only_on_an_inconsistent_cloud(offset: float) -> None:
 
 def _drift_actions(resetting: Resetting, seed: int, offset: float) -> list[str | None]:
     """``before_update`` on a fixed cloud (500 particles, 1 cm around TRUTH, its yaw known to
-    0.003 rad) fed fresh readings of TRUTH: 20 with the cloud at TRUTH, then 40 with it moved
+    0.003 rad) fed fresh readings of TRUTH: 100 with the cloud at TRUTH, then 40 with it moved
     ``offset`` m along the line of sight: what it did at each reading. Along the line of sight
     the lidar's range pins the position (the compass cannot explain the offset away), so 8 cm
     (4 lidar sigmas) costs the cloud a few nats at every reading."""
@@ -131,10 +131,10 @@ def _drift_actions(resetting: Resetting, seed: int, offset: float) -> list[str |
     cloud[:, 2] += 0.003 * rng.standard_normal(500)
     lw = np.full(500, -np.log(500))
     actions = []
-    for k in range(60):
+    for k in range(140):
         z = _reading(pf, rng)
         moved = cloud.copy()
-        moved[:, :2] += (offset if k >= 20 else 0.0) * sight
+        moved[:, :2] += (offset if k >= 100 else 0.0) * sight
         ll = pf.measurement.log_likelihood(z, moved)
         _, _, action = resetting.before_update(
             moved, lw, ll, z, pf.measurement, pf.state_space, rng
@@ -147,31 +147,45 @@ def _drift_actions(resetting: Resetting, seed: int, offset: float) -> list[str |
 def test_averaged_trigger_resets_a_cloud_that_drifted_a_few_centimetres(seed: int) -> None:
     """A cloud 8 cm off loses a few nats at every reading (4 to 19 here): under a per-step
     threshold of 40 (no reset in 40 readings), but the short-term average of the probe's
-    advantage rises 3 nats above the long-term one (learnt on the 20 readings of the
-    consistent cloud) within 10 readings: a reset. A cloud that stays at the truth never fires
+    advantage rises 3 nats above the long-term one (learnt on the 100 readings of the
+    consistent cloud) within 15 readings: a reset. A cloud that stays at the truth never fires
     either trigger."""
-    assert _drift_actions(Resetting(reset=True, threshold=40.0), seed, 0.08) == [None] * 60
+    assert _drift_actions(Resetting(reset=True, threshold=40.0), seed, 0.08) == [None] * 140
     averaged = _drift_actions(Resetting(reset=True, threshold=40.0, average_drop=3.0), seed, 0.08)
-    assert averaged[:20] == [None] * 20 and "reset" in averaged[20:30]
+    assert averaged[:100] == [None] * 100 and "reset" in averaged[100:115]
     consistent = Resetting(reset=True, threshold=40.0, average_drop=3.0)
-    assert _drift_actions(consistent, seed, 0.0) == [None] * 60
+    assert _drift_actions(consistent, seed, 0.0) == [None] * 140
 
 
 def test_averaged_trigger_restarts_its_short_term_average_after_a_reset() -> None:
-    """Hand-fed gaps (alpha_fast 0.1, alpha_slow 0.01, drop 3): the first sets both averages to
-    2; each 12 then moves the short-term one by a tenth of the way (3, 3.9, 4.71, 5.439) and,
-    while it does not fire, the long-term one by a hundredth (2.1, 2.199, 2.29701). At 5.439 -
-    2.29701 = 3.14 > 3 it fires, the short-term average restarts at the long-term one (which
-    learnt nothing at that step), and a NaN gap changes nothing."""
+    """Hand-fed gaps (alpha_fast 0.1, alpha_slow 0.01, drop 3): 200 gaps of 2 set both
+    averages to 2; each 12 then moves the short-term one by a tenth of the way (3, 3.9, 4.71)
+    and the long-term one by a hundredth (2.1, 2.199, 2.29701). The fourth would make them
+    5.439 and 2.39402, 3.045 apart: it fires, the long-term average keeps 2.29701 and the
+    short-term one restarts there; a NaN gap changes nothing."""
     r = Resetting(reset=True, average_drop=3.0, alpha_fast=0.1, alpha_slow=0.01)
-    assert not r._drifting(2.0) and (r._fast, r._slow) == (2.0, 2.0)
+    for _ in range(200):
+        assert not r._drifting(2.0)
+    assert (r._fast, r._slow) == (pytest.approx(2.0), pytest.approx(2.0))
     for fast, slow in [(3.0, 2.1), (3.9, 2.199), (4.71, 2.29701)]:
         assert not r._drifting(12.0)
         assert (r._fast, r._slow) == (pytest.approx(fast), pytest.approx(slow))
     assert r._drifting(12.0)
     assert r._fast == r._slow == pytest.approx(2.29701)
     assert not r._drifting(float("nan")) and r._fast == pytest.approx(2.29701)
-    r.start(unknown_start=False)  # a new run forgets the averages
+
+
+def test_averaged_trigger_does_not_keep_the_first_gap() -> None:
+    """The long-term average is the plain mean of the first 1 / alpha_slow gaps: after a first
+    gap of 30 and ten of 2 it is (30 + 20) / 11, not the 27.3 of an average that started at 30
+    with weight 0.01; the short-term one is the mean of the first ten (4.8), then moved by a
+    tenth towards 2 (4.52). A new run (``start``) forgets both averages."""
+    r = Resetting(reset=True, average_drop=3.0, alpha_fast=0.1, alpha_slow=0.01)
+    for gap in [30.0] + [2.0] * 10:
+        assert not r._drifting(gap)
+    assert r._slow == pytest.approx(50.0 / 11.0)
+    assert r._fast == pytest.approx(4.52)
+    r.start(unknown_start=False)
     assert not r._drifting(5.0) and (r._fast, r._slow) == (5.0, 5.0)
 
 
