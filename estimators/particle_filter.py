@@ -181,7 +181,9 @@ class ParticleFilter:
         (:mod:`estimators.tempering`). ``None``: off.
     kld : KLDSampling or None
         Adaptive particle count at each resampling (:mod:`estimators.kld`); the filter starts
-        with ``num_particles``. ``None``: a fixed count.
+        with ``num_particles`` after a known start and with ``kld.max_particles`` after an
+        unknown one (a prior spread over the whole region is the most spread belief there is).
+        ``None``: a fixed count.
     resetting : Resetting or None
         Measurement-driven initialisation and sensor resetting (:mod:`estimators.resetting`);
         needs a measurement model with ``invert``. ``None``: off.
@@ -349,6 +351,8 @@ class ParticleFilter:
 
     def reset(self, prior: Prior, rng: np.random.Generator) -> None:
         n = self.num_particles
+        if self.kld is not None and prior.kind == "unknown":
+            n = self.kld.max_particles
         self._rng = rng
         if self.recovery is not None:
             self.recovery.reset()

@@ -84,6 +84,26 @@ def test_pf_count_shrinks_as_it_converges() -> None:
     assert len(pf.particles) == counts[-1]
 
 
+def test_an_unknown_start_begins_with_the_most_particles() -> None:
+    """With KLD-sampling between 100 and 3000 and 500 configured particles, an unknown start
+    (a prior over the whole box) begins with 3000 particles, a known one with 500; without
+    KLD-sampling an unknown start keeps the configured 500."""
+    motion = SpeedStateMotion()
+    meas = LidarFrameMeasurement(landmark=(0.0, 5.0), state_space=motion.state_space)
+    box = (-2.0, 2.0, -2.0, 2.0)
+    for kld, kind, expected in [
+        (KLDSampling(min_particles=100, max_particles=3000), "unknown", 3000),
+        (KLDSampling(min_particles=100, max_particles=3000), "known", 500),
+        (None, "unknown", 500),
+    ]:
+        pf = ParticleFilter(
+            motion=motion, measurement=meas, num_particles=500, compiled=False, kld=kld
+        )
+        pf.reset(Prior(kind=kind, pose=np.zeros(3), box=box), np.random.default_rng(0))
+        assert pf.particles.shape == (expected, 4)
+        assert pf.snapshot().weights.sum() == pytest.approx(1.0)
+
+
 def test_steps_csv_and_metrics_report_the_count(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from eval.robustness import compose
     from eval.runner import run
