@@ -98,4 +98,5 @@ nav:
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
       - PF robustness goals: results/robustness.md
+      - PF robustness on unseen seeds: results/robustness-unseen.md
       - Speed: results/speed.md

@@ -4,6 +4,7 @@ the better-model presets turn on what they need, and bad values fail with one cl
 from __future__ import annotations
 
 import pytest
+from conftest import shared_data
 
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
@@ -93,3 +94,17 @@ def test_bad_values_are_one_clear_config_error(override: str, message: str) -> N
         wiring.validate_config(cfg)
     assert message in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_mrclam_preset_adapts_the_count_from_the_configured_particles() -> None:
+    """KLD-sampling between ``particles`` (the floor, whatever it is set to) and 10000."""
+    root = shared_data("MRCLAM_Dataset6")
+    for n in (1000, 2500):
+        cfg = compose(
+            ["experiment=mrclam", f"dataset.root={root}", "dataset.duration=5", "estimator=pf"]
+            + [f"particles={n}"]
+        )
+        pf = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+        assert isinstance(pf, ParticleFilter) and pf.kld is not None
+        assert (pf.kld.min_particles, pf.kld.max_particles) == (n, 10000)
+        assert pf.resetting is not None and pf.resetting.init_fraction == 1.0

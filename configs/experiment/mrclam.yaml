@@ -18,14 +18,15 @@ resample_threshold: 0.5
 # From an unknown start the PF draws its particles from the first landmark rows (positions on
 # the landmark's circle for every heading; docs/explanation/pf-robustness.md). With a known
 # start this changes nothing.
-# KLD-sampling keeps between 1000 and 10000 particles: an unknown start begins with 10000 and
-# keeps many while the belief is spread along the circle (1000 there leave too few near the
-# truth); a known start begins with 1000. It resamples by i.i.d. draws (Fox's algorithm), not
-# with the systematic resampler above.
+# KLD-sampling keeps between `particles` and 10000 particles: an unknown start begins with
+# 10000 and keeps many while the belief is spread along the circle (1000 there leave too few
+# near the truth); a known start begins with `particles`. It resamples by i.i.d. draws (Fox's
+# algorithm), not with the systematic resampler above. (particles > 10000: raise
+# pf.kld.max_particles too.)
 pf:
   resetting:
     init_fraction: 1.0
   kld:
     enabled: true
-    min_particles: 1000
+    min_particles: ${particles}
     max_particles: 10000
