@@ -100,10 +100,8 @@ def test_mrclam_preset_adapts_the_count_from_the_configured_particles() -> None:
     """KLD-sampling between ``particles`` (the floor, whatever it is set to) and 10000."""
     root = shared_data("MRCLAM_Dataset6")
     for n in (1000, 2500):
-        cfg = compose(
-            ["experiment=mrclam", f"dataset.root={root}", "dataset.duration=5", "estimator=pf"]
-            + [f"particles={n}"]
-        )
+        base = ["experiment=mrclam", f"dataset.root={root}", "dataset.duration=5"]
+        cfg = compose([*base, "estimator=pf", f"particles={n}"])
         pf = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
         assert isinstance(pf, ParticleFilter) and pf.kld is not None
         assert (pf.kld.min_particles, pf.kld.max_particles) == (n, 10000)
