@@ -95,4 +95,6 @@ nav:
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
       - Tuning (simulated): results/tuning-sim.md
+      - PF robustness goals: results/robustness.md
+      - PF robustness on unseen seeds: results/robustness-unseen.md
       - Speed: results/speed.md
