@@ -94,6 +94,7 @@ nav:
       - Accuracy (simulated): results/accuracy.md
       - Accuracy (the lab's logs): results/accuracy-e205.md
       - Accuracy (MRCLAM): results/accuracy-mrclam.md
+      - Tuning (MRCLAM): results/tuning-mrclam.md
       - Tuning (simulated): results/tuning-sim.md
       - PF robustness goals: results/robustness.md
       - PF robustness on unseen seeds: results/robustness-unseen.md
