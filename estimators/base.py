@@ -15,6 +15,7 @@ belief needs (particles and weights, or a mean and covariance).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
 
@@ -141,4 +142,63 @@ class Estimator(Protocol):
 
     def snapshot(self) -> Snapshot:
         """The current belief, for plots."""
+        ...
+
+
+@runtime_checkable
+class PathReporting(Protocol):
+    """A particle estimator that says which path it runs and can compile before timing.
+
+    The runner calls :meth:`prepare` before the timed run (its seconds are ``jit_s`` in
+    ``metrics.json``) and records ``pf_path`` from :attr:`uses_compiled`.
+    """
+
+    @property
+    def uses_compiled(self) -> bool:
+        """Whether steps run on compiled kernels."""
+        ...
+
+    @property
+    def will_compile(self) -> bool:
+        """Whether :meth:`prepare` will compile (numba's cache is cold for this filter)."""
+        ...
+
+    def prepare(self) -> float:
+        """Compile or load what the run needs; returns the seconds it took (0 if nothing)."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeArrays:
+    """Per-step outputs of a whole-episode run (the fields of a FilterResult)."""
+
+    means: FloatArray
+    covs: FloatArray
+    ess: FloatArray
+    log_likelihood: FloatArray
+    resampled: np.ndarray
+    updated: np.ndarray
+    recovered: np.ndarray
+    step_time: FloatArray
+    snapshots: dict[int, Snapshot]
+
+
+@runtime_checkable
+class EpisodeRunner(Protocol):
+    """An estimator that can run all steps of an episode in a few calls (after ``reset``).
+
+    ``run_episode`` returns the per-step arrays, or ``None`` to make the caller step it one
+    step at a time; ``rows`` are the cleaned ``(K, r)`` measurement rows of each step.
+    """
+
+    def run_episode(
+        self,
+        *,
+        dt: FloatArray,
+        controls: Sequence[FloatArray] | FloatArray,
+        rows: Sequence[FloatArray],
+        snapshot_every: int = 50,
+        progress: Callable[[int], None] | None = None,
+    ) -> EpisodeArrays | None:
+        """All steps in as few calls as possible (see the class docstring)."""
         ...

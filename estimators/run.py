@@ -7,9 +7,9 @@ controls, measurement rows), an :class:`~estimators.base.Estimator`, a prior and
 and returns a typed :class:`FilterResult`. Missed measurements (rows with NaN) are dropped before
 the estimator sees them, so every estimator skips the update the same way.
 
-An estimator that offers ``run_episode(dt=, controls=, rows=, snapshot_every=, progress=)``
-(the compiled particle filter) runs all steps in a few calls instead of one Python call per
-step; it returns the same per-step arrays, or ``None`` to fall back to the step loop.
+An :class:`~estimators.base.EpisodeRunner` (the compiled particle filter) runs all steps in a
+few calls instead of one Python call per step; it returns the same per-step arrays, or
+``None`` to fall back to the step loop.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.base import Estimator, FloatArray, Prior, Snapshot
+from estimators.base import EpisodeRunner, Estimator, FloatArray, Prior, Snapshot
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,10 +95,11 @@ def run_filter(
     start = time.perf_counter()
     estimator.reset(prior, rng)
     step_time[0] = time.perf_counter() - start
-    fast = getattr(estimator, "run_episode", None) if whole_episode else None
     episode = (
-        fast(dt=dt, controls=controls, rows=rows, snapshot_every=snapshot_every, progress=progress)
-        if callable(fast)
+        estimator.run_episode(
+            dt=dt, controls=controls, rows=rows, snapshot_every=snapshot_every, progress=progress
+        )
+        if whole_episode and isinstance(estimator, EpisodeRunner)
         else None
     )
     if episode is not None:

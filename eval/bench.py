@@ -5,9 +5,9 @@ ground truth): seed motion and measurement models, unknown start (uniform over t
 path's box plus 1 m), systematic resampling after every update, weighted-mean estimate. Every
 implementation runs exactly that filter:
 
-* ``compiled``: :class:`~estimators.particle_filter.ParticleFilter` on the numba kernels
-  (``compiled=true``, whole-episode fast path of :func:`~estimators.run.run_filter`);
-* ``numpy``: the same class with ``compiled=false`` (the baseline of the ratio column);
+* ``compiled``: :func:`estimators.compiled.make_particle_filter` with ``compiled=true`` (the
+  numba engine, whole-episode fast path of :func:`~estimators.run.run_filter`);
+* ``numpy``: the same with ``compiled=false`` (the baseline of the ratio column);
 * ``filterpy``: a plain numpy loop over our numpy models with
   ``filterpy.monte_carlo.systematic_resample``;
 * ``pfilter``: ``pfilter.ParticleFilter`` (its own systematic resampler, linear weights);
@@ -29,8 +29,15 @@ imports and JIT cache loaded, is printed below the table).
 Below the table: the whole 1000-particle run of the compiled PF with fast subtractive clustering
 (the ``compiled-subtractive`` CSV row; the same filter with the weighted mean, timed in the same
 loop, beside it), the per-call time of every extractor on a 1000-particle cloud (numpy, and the
-compiled fast subtractive clustering, :func:`estimators._subtractive.pick`) and the per-step
-time of the EKF/UKF.
+compiled fast subtractive clustering, :func:`estimators.compiled.subtractive.pick`) and the
+per-step time of the EKF/UKF.
+
+Then the presets' models (``--presets``, the ``scenario`` column of the CSV): the PF of
+``experiment=speed_lidar``, of ``experiment=lab3_ekf`` (with ``measurement.sigma=0.1``) and of
+``experiment=mrclam dataset.robot=1``, each built from the composed config, compiled and numpy
+path interleaved in the same run, with the CPU time of each run beside its wall time. The
+presets' PF robustness techniques (``pf`` block) are turned off here: they have no kernels,
+and the rows measure the models.
 """
 
 from __future__ import annotations
@@ -64,7 +71,8 @@ from datasets import DEFAULT_DATASET
 from datasets.csv_format import load_csv
 from datasets.types import Episode
 from estimators import extraction, resampling
-from estimators.base import Prior
+from estimators.base import PathReporting, Prior
+from estimators.compiled import make_particle_filter
 from estimators.particle_filter import ParticleFilter
 from estimators.run import clean_rows, run_filter
 from estimators.weights import normalize
@@ -91,7 +99,26 @@ CSV_COLUMNS = (
     "peak_rss_mb",
     "ate_m",
     "note",
+    "scenario",
+    "cpu_s_median",
 )
+
+#: The presets whose PF the benchmark times (``--presets``): their overrides of
+#: ``python -m eval``, with the ``pf`` block's techniques off (they have no kernels).
+TECHNIQUES_OFF = (
+    "pf.regularisation.enabled=false",
+    "pf.proposal.enabled=false",
+    "pf.tempering.enabled=false",
+    "pf.kld.enabled=false",
+    "pf.resetting.init_fraction=0",
+    "pf.resetting.reset=false",
+)
+PRESETS: dict[str, tuple[str, ...]] = {
+    "speed_lidar": ("experiment=speed_lidar", "estimator=pf"),
+    "lab3": ("experiment=lab3_ekf", "estimator=pf", "measurement.sigma=0.1"),
+    "mrclam": ("experiment=mrclam", "dataset.robot=1"),
+}
+PRESET_SIZES = (1_000, 100_000)
 
 
 @dataclass(frozen=True)
@@ -154,7 +181,7 @@ def _ours(compiled: bool, extractor: extraction.Extractor = extraction.mean) -> 
     """This project's PF on the scenario (systematic resampling, ``extractor``)."""
 
     def run(sc: Scenario, n: int, seed: int, steps: int) -> tuple[np.ndarray, float]:
-        pf = ParticleFilter(
+        pf = make_particle_filter(
             motion=sc.motion,
             measurement=sc.measurement,
             num_particles=n,
@@ -368,7 +395,7 @@ def extractor_table(n: int = 1000) -> list[tuple[str, float]]:
     """Per-call time of every registered extractor on an ``n``-particle cloud (s), numpy, and
     of the compiled fast subtractive clustering (``subtractive (compiled)``: the kernel the
     compiled PF calls, on the same cloud, without Python-side conversions)."""
-    from estimators import _subtractive
+    from estimators.compiled import subtractive
 
     rng = np.random.default_rng(0)
     pts = np.column_stack([rng.normal(5, 0.3, n), rng.normal(-5, 0.3, n), rng.normal(0, 0.05, n)])
@@ -380,7 +407,7 @@ def extractor_table(n: int = 1000) -> list[tuple[str, float]]:
     ]
     x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     r, m = extraction.DEFAULT_RADIUS, extraction.DEFAULT_CANDIDATES
-    pick = _subtractive.pick
+    pick = subtractive.pick
     got = int(pick(x, y, w, r, m))
     if not np.array_equal(pts[got], extraction.subtractive(pts, w, space)):  # pragma: no cover
         print("  warning: compiled and numpy subtractive picked different particles")
@@ -440,6 +467,140 @@ def estimator_table(sc: Scenario) -> list[tuple[str, float]]:
     return out
 
 
+# -- the presets' models -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A preset's composed config (techniques off), its episode and prior."""
+
+    name: str
+    cfg: dict[str, Any]
+    episode: Episode
+    prior: Prior
+
+    def run(self, compiled: bool, n: int, seed: int, steps: int) -> tuple[float, float, float]:
+        """One run: ``(filter seconds, CPU seconds of the run, ATE RMSE over its steps)``."""
+        est = wiring.build_estimator(
+            {
+                **self.cfg,
+                "particles": n,
+                "estimator": {**self.cfg["estimator"], "compiled": compiled},
+            },
+            self.episode,
+        )
+        if isinstance(est, PathReporting):
+            est.prepare()
+        ep = self.episode
+        c0 = time.process_time()
+        fr = run_filter(
+            est,
+            t=ep.t[:steps],
+            dt=ep.dt[:steps],
+            controls=ep.controls[:steps],
+            measurements=ep.measurements[:steps],
+            prior=self.prior,
+            rng=np.random.default_rng(seed),
+            snapshot_every=0,
+        )
+        cpu = time.process_time() - c0
+        assert ep.truth is not None
+        pose = fr.means[:, list(est.state_space.pose_indices)]
+        return fr.runtime_s, cpu, ate(pose, np.asarray(ep.truth))
+
+
+def load_preset(name: str) -> Preset:
+    from eval.robustness import compose
+
+    cfg = compose([*PRESETS[name], *TECHNIQUES_OFF, "output.plots=false"])
+    ep = wiring.build_dataset(dict(cfg["dataset"]))
+    return Preset(name=name, cfg=cfg, episode=ep, prior=wiring.build_prior(cfg["start"], ep))
+
+
+def _preset_child(name: str, compiled: bool, n: int, steps: int) -> None:
+    pr = load_preset(name)
+    pr.run(compiled, 64, 0, 3)  # imports, JIT cache
+    base = peak_rss_mb()
+    pr.run(compiled, n, 0, steps)
+    print(json.dumps({"peak_rss_mb": peak_rss_mb(), "baseline_mb": base}))
+
+
+def preset_rows(
+    names: tuple[str, ...], sizes: tuple[int, ...], repeats: int, max_run_seconds: float, rss: bool
+) -> list[dict[str, Any]]:
+    """The presets' PF rows: compiled and numpy interleaved per repeat (see the module)."""
+    rows: list[dict[str, Any]] = []
+    for name in names:
+        pr = load_preset(name)
+        T = pr.episode.n_steps
+        t0 = time.perf_counter()
+        pr.run(True, 64, 0, 3)
+        print(f"{name}: {T} steps; JIT warm-up {time.perf_counter() - t0:.2f} s", flush=True)
+        steps: dict[tuple[bool, int], int] = {}
+        for n in sizes:
+            for compiled in (True, False):
+                probe = min(T, 20 if n < 100_000 else 4)
+                sec = pr.run(compiled, n, 99, probe)[0]
+                steps[compiled, n] = int(min(T, max(20, max_run_seconds / max(sec / probe, 1e-9))))
+        runs: dict[tuple[bool, int], list[tuple[float, float, float]]] = {k: [] for k in steps}
+        for rep in range(repeats):
+            for n in sizes:
+                for compiled in (True, False):
+                    runs[compiled, n].append(pr.run(compiled, n, rep, steps[compiled, n]))
+        for n in sizes:
+            base = statistics.median(n * steps[False, n] / r[0] for r in runs[False, n])
+            for compiled in (True, False):
+                k = steps[compiled, n]
+                rates = [n * k / r[0] for r in runs[compiled, n]]
+                med = statistics.median(rates)
+                mem: dict[str, float] = {}
+                if rss:
+                    cmd = [sys.executable, "-m", "eval.bench", "--preset-child", name,
+                           str(int(compiled)), str(n), str(min(k, 20))]  # fmt: skip
+                    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+                    if proc.returncode == 0:
+                        mem = dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+                rows.append(
+                    {
+                        "implementation": "compiled" if compiled else "numpy",
+                        "particles": n,
+                        "steps": k,
+                        "repeats": repeats,
+                        "rate_median": med,
+                        "rate_min": min(rates),
+                        "rate_max": max(rates),
+                        "ratio_to_numpy": med / base,
+                        "filter_s_median": statistics.median(r[0] for r in runs[compiled, n]),
+                        "whole_run_s": n * T / med,
+                        "peak_rss_mb": mem.get("peak_rss_mb", float("nan")),
+                        "ate_m": statistics.median(r[2] for r in runs[compiled, n]),
+                        "note": "" if k == T else f"first {k} of {T} steps (time limit)",
+                        "scenario": name,
+                        "cpu_s_median": statistics.median(r[1] for r in runs[compiled, n]),
+                    }
+                )
+    return rows
+
+
+def preset_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The presets' rows as Markdown lines."""
+    out = [
+        "| preset | path | N | steps | particle-steps/s (median, min-max) | vs numpy "
+        "| filter time | CPU time | peak RSS | ATE |",
+        "|---|---|---:|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        rss = f"{r['peak_rss_mb']:.0f} MB" if np.isfinite(r["peak_rss_mb"]) else "-"
+        out.append(
+            f"| {r['scenario']} | {r['implementation']} | {r['particles']:,} | {r['steps']} "
+            f"| {fmt_rate(r['rate_median'])} ({r['rate_min'] / 1e6:.2f}-"
+            f"{r['rate_max'] / 1e6:.2f}) | {r['ratio_to_numpy']:.2f}x "
+            f"| {r['filter_s_median']:.3g} s | {r['cpu_s_median']:.3g} s | {rss} "
+            f"| {r['ate_m']:.3f} m |"
+        )
+    return out
+
+
 # -- the benchmark ------------------------------------------------------------------------------
 
 
@@ -464,6 +625,8 @@ def bench(
     out_csv: Path,
     rss: bool,
     pause: float = 0.3,
+    presets: tuple[str, ...] = (),
+    preset_sizes: tuple[int, ...] = PRESET_SIZES,
 ) -> list[dict[str, Any]]:
     """The interleaved runs; ``pause`` seconds of idling before each timed run let other
     implementations' helper threads (OpenBLAS spins for a while after each call) go to sleep
@@ -534,6 +697,8 @@ def bench(
                     "peak_rss_mb": mem.get("peak_rss_mb", float("nan")),
                     "ate_m": statistics.median(ates[key]),
                     "note": "" if k == T else f"first {k} of {T} steps (time limit)",
+                    "scenario": "seed",
+                    "cpu_s_median": float("nan"),
                 }
             )
     print_table(rows)
@@ -561,6 +726,11 @@ def bench(
         print("  (none registered on this branch)")
     for name, sec in others:
         print(f"  {name:>12}: {sec * 1e6:9.1f} µs/step")
+    extra = preset_rows(presets, preset_sizes, repeats, max_run_seconds, rss) if presets else []
+    if extra:
+        print("\nthe presets' PF, compiled and numpy path in the same run (techniques off):")
+        print("\n".join(preset_lines(extra)))
+    rows = rows + extra
     out_csv.parent.mkdir(parents=True, exist_ok=True)
     with out_csv.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
@@ -637,7 +807,19 @@ def write_markdown(path: Path, rows: list[dict[str, Any]], argv: list[str]) -> N
         "configuration in a fresh child process. See "
         "[Why the compiled path is fast](../explanation/compiled.md).",
     ]
-    write_results_page(path, "Speed", command_line("eval.bench", argv), intro, table_lines(rows))
+    seed = [r for r in rows if r.get("scenario", "seed") == "seed"]
+    presets = [r for r in rows if r.get("scenario", "seed") != "seed"]
+    lines = table_lines(seed)
+    if presets:
+        lines += [
+            "",
+            "The presets' particle filters on their own models and data, compiled and numpy path "
+            "interleaved in the same run (the presets' robustness techniques turned off: they "
+            "run on the numpy path only); CPU time is the process's over the run:",
+            "",
+            *preset_lines(presets),
+        ]
+    write_results_page(path, "Speed", command_line("eval.bench", argv), intro, lines)
 
 
 def parse_sizes(text: str) -> tuple[int, ...]:
@@ -657,6 +839,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--child"]:
         _child(argv[1], int(argv[2]), int(argv[3]), int(argv[4]))
         return 0
+    if argv[:1] == ["--preset-child"]:
+        _preset_child(argv[1], bool(int(argv[2])), int(argv[3]), int(argv[4]))
+        return 0
     ap = ArgumentParser(
         prog="python -m eval.bench",
         description=__doc__.splitlines()[0].replace("``", ""),
@@ -675,6 +860,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--impls", default=",".join(IMPLEMENTATIONS), help="comma-separated (default: %(default)s)"
+    )
+    ap.add_argument(
+        "--presets",
+        default=",".join(PRESETS),
+        help="presets whose PF to time, or 'none' (default: %(default)s)",
+    )
+    ap.add_argument(
+        "--preset-sizes",
+        type=parse_sizes,
+        default=PRESET_SIZES,
+        help="particle counts of the preset rows (default: %(default)s)",
     )
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each (default: 3)")
     ap.add_argument(
@@ -699,6 +895,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     impls = tuple(s.strip() for s in args.impls.split(",") if s.strip())
+    presets = tuple(p.strip() for p in args.presets.split(",") if p.strip() not in ("", "none"))
+    bad_presets = sorted(set(presets) - set(PRESETS))
+    if bad_presets:
+        print(
+            f"error: unknown preset(s) {bad_presets}; valid: {', '.join(PRESETS)}", file=sys.stderr
+        )
+        return 2
     bad = sorted(set(impls) - set(IMPLEMENTATIONS))
     if bad or args.repeats < 1 or args.max_run_seconds <= 0 or args.pause < 0:
         print(
@@ -715,7 +918,12 @@ def main(argv: list[str] | None = None) -> int:
         repeats, limit = min(repeats, 2), min(limit, 3.0)
         args.pause = min(args.pause, 0.05)
     os.environ.setdefault("PYTHONHASHSEED", "0")
-    rows = bench(sizes, impls, repeats, limit, args.out, not args.no_rss, args.pause)
+    preset_sizes = args.preset_sizes
+    if args.quick:
+        preset_sizes = tuple(s for s in preset_sizes if s <= 10_000) or (1_000,)
+    rows = bench(
+        sizes, impls, repeats, limit, args.out, not args.no_rss, args.pause, presets, preset_sizes
+    )
     if args.markdown is not None:
         write_markdown(args.markdown, rows, argv)
     return 0

@@ -3,13 +3,15 @@
 Run ``python -m eval.bench_mrclam [--root DIR] [--robot 1] [--repeats 5]``. It prints the
 median filter time (``run_filter``'s estimator time, no loading or I/O) of
 
-* the PF (N = 1000) and the EKF on the event stream of :mod:`datasets.mrclam` (one step per
-  camera frame or ``max_gap``; the odometry between steps integrated once by
-  :class:`models.odometry.UnicycleOdometry`), and
-* the same PF on a *baseline* stream with one step per odometry segment (the reference
+* the PF (N = 1000) on the compiled path (:func:`estimators.compiled.make_particle_filter`,
+  the path ``experiment=mrclam`` takes) and on the numpy path, and the EKF, on the event
+  stream of :mod:`datasets.mrclam` (one step per camera frame or ``max_gap``; the odometry
+  between steps integrated once by :class:`models.odometry.UnicycleOdometry`), and
+* the numpy PF on a *baseline* stream with one step per odometry segment (the reference
   implementation's design: a full particle update on every odometry event), in the same process,
 
-and the ratio. Wall and process CPU times are both printed: on a shared machine the wall time
+and the ratios. The compiled kernel is compiled (or loaded from numba's cache) before the
+timed runs. Wall and process CPU times are both printed: on a shared machine the wall time
 is noisy (other processes take the cores), the CPU time and the ratio much less so.
 """
 
@@ -25,10 +27,10 @@ import numpy as np
 
 from datasets.mrclam import load_mrclam
 from datasets.types import Episode
-from estimators.base import Estimator, Prior
+from estimators.base import Estimator, PathReporting, Prior
+from estimators.compiled import make_particle_filter
 from estimators.ekf import EKF
 from estimators.extraction import mean as mean_extractor
-from estimators.particle_filter import ParticleFilter
 from estimators.resampling import systematic
 from estimators.run import run_filter
 from models.base import MeasurementModel, MotionModel
@@ -100,20 +102,25 @@ def main() -> None:
     def motion() -> MotionModel:
         return cast(MotionModel, UnicycleOdometry())
 
-    def pf() -> ParticleFilter:
-        return ParticleFilter(
+    def pf(compiled: bool) -> Estimator:
+        est = make_particle_filter(
             motion=motion(),
             measurement=meas,
             num_particles=args.particles,
             resampler=systematic,
             extractor=mean_extractor,
             resample_threshold=0.5,
+            compiled=compiled,
         )
+        if isinstance(est, PathReporting):
+            est.prepare()
+        return est
 
     rows = {
-        "pf, per measurement": lambda s: time_once(pf(), ep, s),
+        "pf compiled, per measurement": lambda s: time_once(pf(True), ep, s),
+        "pf numpy, per measurement": lambda s: time_once(pf(False), ep, s),
         "ekf, per measurement": lambda s: time_once(EKF(motion=motion(), measurement=meas), ep, s),
-        "pf, per odometry segment (baseline)": lambda s: time_once(pf(), base, s),
+        "pf numpy, per odometry segment (baseline)": lambda s: time_once(pf(False), base, s),
     }
     print(
         f"MRCLAM robot {args.robot}: {ep.n_steps} steps per measurement/max_gap, "
@@ -121,17 +128,25 @@ def main() -> None:
         f"median of {args.repeats} (timings vary with what else runs)"
     )
     medians = {}
+    cpus = {}
     for name, fn in rows.items():
         runs = [fn(s) for s in range(args.repeats)]
         wall = [r[0] for r in runs]
         cpu = [r[1] for r in runs]
         medians[name] = statistics.median(wall)
+        cpus[name] = statistics.median(cpu)
         print(
             f"  {name:38s} wall {medians[name]:7.3f} s (min {min(wall):.3f}), "
             f"CPU {statistics.median(cpu):.3f} s"
         )
-    ratio = medians["pf, per odometry segment (baseline)"] / medians["pf, per measurement"]
-    print(f"  speed-up of the per-measurement PF over the baseline: {ratio:.1f}x")
+    numpy_pf = medians["pf numpy, per measurement"]
+    ratio = medians["pf numpy, per odometry segment (baseline)"] / numpy_pf
+    print(f"  speed-up of the per-measurement numpy PF over the baseline: {ratio:.1f}x")
+    compiled = medians["pf compiled, per measurement"]
+    print(
+        f"  compiled PF: {compiled:.3f} s, {numpy_pf / compiled:.1f}x the numpy PF "
+        f"(CPU: {cpus['pf numpy, per measurement'] / cpus['pf compiled, per measurement']:.1f}x)"
+    )
 
 
 if __name__ == "__main__":

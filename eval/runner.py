@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from datasets.types import Episode
+from estimators.base import PathReporting
 from estimators.run import FilterResult, run_filter
 from eval import interrupt, metrics, parts, trajectory, version, wiring
 from eval.results import RunResult, save_run
@@ -260,21 +261,18 @@ def _progress(n: int, enabled: Any) -> Any:
 def _prepare(estimator: Any) -> float:
     """Compile or load an estimator's kernels before timing (``jit_s``, not in ``runtime_s``).
 
-    With numba's cache cold this is the one-off compile (about 20-30 s on
-    two cores); a note on stderr says so, so a first run does not look hung.
+    With numba's cache cold this is the one-off compile of the run's specialisation (some
+    seconds to half a minute); a note on stderr says so, so a first run does not look hung.
     """
-    prepare = getattr(estimator, "prepare", None)
-    if prepare is None:
+    if not isinstance(estimator, PathReporting):
         return 0.0
-    from estimators import _kernels
-
-    if getattr(estimator, "can_compile", False) and not _kernels.cache_ready():
+    if estimator.will_compile:
         print(
             "compiling the particle filter's numba kernels (once; cached for later runs)...",
             file=sys.stderr,
             flush=True,
         )
-    return float(prepare())
+    return float(estimator.prepare())
 
 
 @dataclass(frozen=True)
@@ -329,8 +327,11 @@ def execute(cfg: dict[str, Any], episode: Episode | None = None) -> Executed:
             bar.close()
     m, steps = summarize(cfg, episode, fr, estimator.state_space.pose_indices)
     m["jit_s"] = jit_s
-    uses_compiled = getattr(estimator, "uses_compiled", None)
-    m["pf_path"] = None if uses_compiled is None else ("compiled" if uses_compiled else "numpy")
+    m["pf_path"] = (
+        ("compiled" if estimator.uses_compiled else "numpy")
+        if isinstance(estimator, PathReporting)
+        else None
+    )
     m.update(version.provenance())
     m["config"] = cfg
     saved = fr

@@ -20,7 +20,7 @@ UKF use :meth:`MotionModel.mean`, :meth:`MotionModel.jacobian`, :meth:`MotionMod
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,9 @@ from numpy.typing import NDArray
 from models.angles import circular_weighted_mean, wrapped_residual
 from models.arrays import FloatArray
 from models.errors import ModelError
+
+if TYPE_CHECKING:
+    from models.kernels.records import MeasurementKernel
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -176,6 +179,41 @@ class InvertibleMeasurement(Protocol):
     def invert(self, rows: FloatArray, states: FloatArray, rng: np.random.Generator) -> FloatArray:
         """States consistent with ``rows`` (see the class docstring)."""
         ...
+
+
+@runtime_checkable
+class CompilableMotion(Protocol):
+    """A motion model that may offer a compiled kernel (:mod:`models.kernels`).
+
+    ``motion_kernel()`` returns the model's parameters as a record of
+    :mod:`models.kernels.records` whose kernels :mod:`models.kernels.table` lists, or ``None``
+    when this instance has none (e.g. a subclass that changes ``sample``, or a state space the
+    kernel does not lay out). The compiled particle filter asks this, never the model's type.
+    """
+
+    def motion_kernel(self) -> NamedTuple | None:
+        """The kernel's parameter record, or ``None``."""
+        ...
+
+
+@runtime_checkable
+class CompilableMeasurement(Protocol):
+    """A measurement model that may offer a compiled kernel (see :class:`CompilableMotion`).
+
+    ``measurement_kernel()`` returns a :class:`models.kernels.records.MeasurementKernel` (the
+    model's record and its likelihood's), or ``None``.
+    """
+
+    def measurement_kernel(self) -> MeasurementKernel | None:
+        """The kernel's records, or ``None``."""
+        ...
+
+
+def inherits(obj: object, owner: type, *methods: str) -> bool:
+    """Whether ``obj``'s class uses ``owner``'s own ``methods`` (a subclass that overrides one
+    of them has changed the maths a kernel of ``owner`` implements)."""
+    cls = type(obj)
+    return all(getattr(cls, m, None) is getattr(owner, m, None) for m in methods)
 
 
 class GaussianMeasurementModel:

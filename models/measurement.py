@@ -15,14 +15,22 @@ the reading is rotated with the *predicted* yaw and then treated as given.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from models.base import POSE_SPACE, FloatArray, GaussianMeasurementModel, StateSpace
+from models.base import (
+    POSE_SPACE,
+    FloatArray,
+    GaussianMeasurementModel,
+    StateSpace,
+    inherits,
+)
 from models.errors import ModelError
 from models.frames import global_to_lidar, lidar_to_global
+from models.kernels.records import MeasurementKernel, PylonRecord
 
 
 def _check_pylon(landmark: tuple[float, float], sigma: float) -> None:
@@ -84,6 +92,10 @@ class SeedPylonMeasurement(GaussianMeasurementModel):
         ``landmark - lidar_to_global(reading, yaw) + N(0, sigma^2 I)``, given each state's own
         yaw (one of the ``(K, 2)`` rows, chosen at random per state; other dimensions kept)."""
         return _invert_pylon(self, rows, states, rng, global_noise=True)
+
+    def measurement_kernel(self) -> MeasurementKernel | None:
+        """The compiled kernel's records (:mod:`models.kernels.seed`)."""
+        return _pylon_kernel(self, SeedPylonMeasurement, lidar_frame=0)
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         # Closed form of the Gaussian for the isotropic case: faster than the generic mixin.
@@ -161,6 +173,10 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
         yaw (one of the ``(K, 2)`` rows, chosen at random per state; other dimensions kept)."""
         return _invert_pylon(self, rows, states, rng, global_noise=False)
 
+    def measurement_kernel(self) -> MeasurementKernel | None:
+        """The compiled kernel's records (:mod:`models.kernels.seed`)."""
+        return _pylon_kernel(self, LidarFrameMeasurement, lidar_frame=1)
+
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         # Isotropic Gaussian in closed form (equal to the generic mixin, tested).
         states = np.asarray(states, dtype=np.float64)
@@ -170,6 +186,30 @@ class LidarFrameMeasurement(GaussianMeasurementModel):
             r = np.asarray(row[:2])[None, :] - self.predict(states, row)
             total += norm - 0.5 * np.sum(r * r, axis=1) / self.sigma**2
         return total
+
+
+def _pylon_kernel(
+    model: SeedPylonMeasurement | LidarFrameMeasurement, owner: type, lidar_frame: int
+) -> MeasurementKernel | None:
+    """The compiled kernel of a pylon model (:mod:`models.kernels.seed`), unless a subclass
+    changed its likelihood."""
+    if not inherits(model, owner, "log_likelihood", "observed", "predict"):
+        return None
+    ss = model.state_space
+    ix, iy, _ = ss.pose_indices
+    sigma = float(model.sigma)
+    record = PylonRecord(
+        lm_x=float(model.landmark[0]),
+        lm_y=float(model.landmark[1]),
+        sigma=sigma,
+        lidar_frame=lidar_frame,
+        ix=int(ix),
+        iy=int(iy),
+        icos=ss.dim,
+        isin=ss.dim + 1,
+        log_norm=-math.log(2.0 * math.pi) - 2.0 * math.log(sigma),
+    )
+    return MeasurementKernel(model=record)
 
 
 def _invert_pylon(

@@ -24,9 +24,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from models.base import POSE_SPACE, FloatArray, StateSpace
+from models.base import POSE_SPACE, FloatArray, StateSpace, inherits
 from models.errors import ModelError
 from models.frames import wrap_angle
+from models.kernels.records import ImuAccelRecord, SeedMotionRecord, SpeedStateRecord
 
 #: Index of the compass yaw in the seed control vector ``[compass_yaw, accel_x, accel_y]``.
 CONTROL_YAW = 0
@@ -56,6 +57,13 @@ class SeedMotion:
             raise ModelError(f"motion.mean_speed must be >= 0 m/s, got {self.mean_speed}")
         if not np.isfinite(self.sigma_yaw) or self.sigma_yaw < 0:
             raise ModelError(f"motion.sigma_yaw must be >= 0 rad, got {self.sigma_yaw}")
+
+    def motion_kernel(self) -> SeedMotionRecord | None:
+        """The compiled kernel's record (:mod:`models.kernels.seed`); ``None`` for another
+        state space or a subclass that changes :meth:`sample`."""
+        if self.state_space != POSE_SPACE or not inherits(self, SeedMotion, "sample"):
+            return None
+        return SeedMotionRecord(vmax=2.0 * float(self.mean_speed), sigma_yaw=float(self.sigma_yaw))
 
     def sample(
         self, states: FloatArray, control: FloatArray, dt: float, rng: np.random.Generator
@@ -145,6 +153,19 @@ class SpeedStateMotion:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ModelError(f"motion.{name} must be >= 0, got {value}")
+
+    def motion_kernel(self) -> SpeedStateRecord | None:
+        """The compiled kernel's record (:mod:`models.kernels.speed`); ``None`` for another
+        state space or a subclass that changes :meth:`sample` or :meth:`mean`."""
+        if self.state_space != SPEED_STATE_SPACE or not inherits(
+            self, SpeedStateMotion, "sample", "mean"
+        ):
+            return None
+        return SpeedStateRecord(
+            sigma_speed=float(self.sigma_speed),
+            sigma_yaw=float(self.sigma_yaw),
+            sigma_pos=float(self.sigma_pos),
+        )
 
     def sample(
         self, states: FloatArray, control: FloatArray, dt: float, rng: np.random.Generator
@@ -275,6 +296,20 @@ class ImuAccelMotion:
         n = np.asarray(states).shape[0]
         return self._propagate(
             states, np.full(n, ax), np.full(n, ay), np.full(n, yaw), self._dt(dt)
+        )
+
+    def motion_kernel(self) -> ImuAccelRecord | None:
+        """The compiled kernel's record (:mod:`models.kernels.speed`); ``None`` for another
+        state space or a subclass that changes :meth:`sample`."""
+        if self.state_space != IMU_STATE_SPACE or not inherits(
+            self, ImuAccelMotion, "sample", "_propagate", "_dt", "lab_control"
+        ):
+            return None
+        return ImuAccelRecord(
+            sd_ax=float(np.sqrt(self.accel_var[0])),
+            sd_ay=float(np.sqrt(self.accel_var[1])),
+            sd_yaw=float(np.sqrt(self.yaw_var)),
+            fixed_dt=0.0 if self.fixed_dt is None else float(self.fixed_dt),
         )
 
     def sample(

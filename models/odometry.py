@@ -40,8 +40,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from models.angles import wrap_fast
-from models.base import POSE_SPACE, FloatArray, StateSpace
+from models.base import POSE_SPACE, FloatArray, StateSpace, inherits
 from models.errors import ModelError
+from models.kernels.records import UnicycleRecord
 
 
 def integrate_segments(
@@ -202,6 +203,21 @@ class UnicycleOdometry:
         out[:, 1] = states[:, 1] + s * d[:, 0] + c * d[:, 1]
         out[:, 2] = wrap_fast(yaw + d[:, 2])
         return out
+
+    def motion_kernel(self) -> UnicycleRecord | None:
+        """The compiled kernel's record (:mod:`models.kernels.unicycle`); ``None`` for another
+        state space or a subclass that changes :meth:`sample` or :meth:`relative_motion`."""
+        if self.state_space != POSE_SPACE or not inherits(
+            self, UnicycleOdometry, "sample", "relative_motion", "_apply"
+        ):
+            return None
+        return UnicycleRecord(
+            sigma_v=float(self.sigma_v),
+            sigma_w=float(self.sigma_w),
+            alpha_v=float(self.alpha_v),
+            alpha_w=float(self.alpha_w),
+            alpha_vw=float(self.alpha_vw),
+        )
 
     def sample(
         self, states: FloatArray, control: FloatArray, dt: float, rng: np.random.Generator

@@ -29,8 +29,9 @@ from typing import ClassVar
 import numpy as np
 
 from models.angles import wrap, wrap_fast, wrapped_residual
-from models.base import LOG_2PI, POSE_SPACE, FloatArray, StateSpace
+from models.base import LOG_2PI, POSE_SPACE, FloatArray, StateSpace, inherits
 from models.errors import ModelError
+from models.kernels.records import MeasurementKernel, RangeBearingRecord
 from models.robust import mix_outliers
 
 
@@ -162,6 +163,34 @@ class RangeBearingMeasurement:
     def log_outlier_density(self) -> float:
         """``log u`` of a wrong detection: uniform over ``[0, max_range) x [-pi, pi)``."""
         return -math.log(2.0 * math.pi * self.max_range)
+
+    def check_rows(self, rows: FloatArray) -> None:
+        """Raise :class:`ModelError` if a ``(K, 3)`` row names no landmark (the compiled
+        kernel reads the landmark of each row unchecked)."""
+        idx = np.asarray(rows, dtype=np.float64).reshape(-1, 3)[:, 0]
+        bad = (idx != np.floor(idx)) | (idx < 0) | (idx >= len(self.landmark_array))
+        if np.any(bad):
+            self._one_landmark(np.array([idx[np.argmax(bad)]]))  # raises, naming the index
+
+    def measurement_kernel(self) -> MeasurementKernel | None:
+        """The compiled kernel's records (:mod:`models.kernels.range_bearing`), unless a
+        subclass changed the likelihood."""
+        if not inherits(self, RangeBearingMeasurement, "log_likelihood", "_landmark"):
+            return None
+        ix, iy, iyaw = self.state_space.pose_indices
+        eps = float(self.outlier_prob)
+        record = RangeBearingRecord(
+            landmarks=np.ascontiguousarray(self.landmark_array, dtype=np.float64),
+            sigma_range=float(self.sigma_range),
+            sigma_bearing=float(self.sigma_bearing),
+            ix=int(ix),
+            iy=int(iy),
+            iyaw=int(iyaw),
+            log_norm=float(-LOG_2PI - np.log(self.sigma_range * self.sigma_bearing)),
+            log_keep=float(math.log1p(-eps)),
+            log_out=float(math.log(eps) + self.log_outlier_density) if eps > 0 else -math.inf,
+        )
+        return MeasurementKernel(model=record, check_rows=self.check_rows)
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         """Robust log-likelihood summed over the ``(K, 3)`` rows, vectorised: ``(N,)``."""

@@ -24,12 +24,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from models.base import FloatArray, MeasurementModel
+from models.base import LOG_2PI, CompilableMeasurement, FloatArray, MeasurementModel, inherits
 from models.errors import ModelError
+from models.kernels.records import (
+    GaussianLikelihood,
+    MeasurementKernel,
+    MixtureLikelihood,
+    StudentTLikelihood,
+)
 
 
 def mix_outliers(
@@ -135,6 +141,38 @@ class RobustMeasurement:
         if own is not None:
             return float(own)
         return -math.log(ball_volume(self.dim, self.outlier_radius))
+
+    def measurement_kernel(self) -> MeasurementKernel | None:
+        """The base model's kernel record with this likelihood's (:mod:`models.kernels.robust`);
+        ``None`` if the base has no kernel (or, for the Student-t, no Gaussian normaliser)."""
+        base = self.base
+        if not isinstance(base, CompilableMeasurement) or not inherits(
+            self, RobustMeasurement, "log_likelihood", "_student_t", "log_outlier_density"
+        ):
+            return None
+        kernel = base.measurement_kernel()
+        if kernel is None or not isinstance(kernel.likelihood, GaussianLikelihood):
+            return None
+        if self.kind == "mixture":
+            lik: NamedTuple = MixtureLikelihood(
+                log_keep=math.log1p(-self.outlier_prob),
+                log_out=math.log(self.outlier_prob) + self.log_outlier_density,
+            )
+        else:
+            if "log_norm" not in kernel.model._fields:
+                return None
+            m, nu = self.dim, float(self.dof)
+            half_log_det = (
+                -float(kernel.model._asdict()["log_norm"]) - 0.5 * m * LOG_2PI
+            )  # 0.5 log det R
+            const = (
+                math.lgamma((nu + m) / 2)
+                - math.lgamma(nu / 2)
+                - 0.5 * m * math.log(nu * math.pi)
+                - half_log_det
+            )
+            lik = StudentTLikelihood(const=const, half_nu_m=0.5 * (nu + m), inv_nu=1.0 / nu)
+        return kernel._replace(likelihood=lik)
 
     def log_likelihood(self, rows: FloatArray, states: FloatArray) -> FloatArray:
         states = np.asarray(states, dtype=np.float64)

@@ -23,6 +23,10 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
             "--max-run-seconds",
             "0.3",
             "--no-rss",
+            "--presets",
+            "speed_lidar",
+            "--preset-sizes",
+            "200",
             "--out",
             str(out),
         ]
@@ -32,10 +36,18 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
         reader = csv.DictReader(fh)
         assert tuple(reader.fieldnames or ()) == bench.CSV_COLUMNS
         rows = list(reader)
-    runs = [r for r in rows if r["implementation"] in bench.IMPLEMENTATIONS]
+    runs = [
+        r for r in rows if r["implementation"] in bench.IMPLEMENTATIONS and r["scenario"] == "seed"
+    ]
+    preset = [r for r in rows if r["scenario"] == "speed_lidar"]
+    assert {r["implementation"] for r in preset} == {"compiled", "numpy"}
+    for r in preset:  # the preset's models on the compiled and the numpy path, both tracking
+        assert int(r["particles"]) == 200 and 0.0 < float(r["ate_m"]) < 1.5, r
+        assert float(r["cpu_s_median"]) > 0
     ran = {r["implementation"] for r in runs}
-    assert {"compiled", "numpy"} <= ran
     printed = capsys.readouterr().out
+    assert "the presets' PF" in printed
+    assert {"compiled", "numpy"} <= ran
     for name in set(bench.IMPLEMENTATIONS) - ran:  # a peer may be missing, never silently
         assert f"skipping {name}" in printed
     for r in runs:

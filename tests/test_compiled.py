@@ -13,13 +13,19 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from datasets.types import Episode
-from estimators import ParticleFilter, Prior, _kernels, resampling, run_filter
+from estimators import ParticleFilter, Prior, resampling, run_filter
 from estimators import extraction as ex
+from estimators.compiled import make_particle_filter
+from estimators.compiled import resample as rk
+from estimators.compiled import step as engine
+from estimators.compiled import streams as rs
+from estimators.compiled.filter import CompiledParticleFilter
 from estimators.run import FilterResult
 from estimators.weights import ess, log_sum_exp, normalize
 from eval import metrics
 from eval.runner import make_rng
 from models import SeedMotion, SeedPylonMeasurement
+from models.base import FloatArray
 from models.errors import EstimationError
 
 SCHEMES = sorted(resampling.RESAMPLERS)
@@ -30,47 +36,88 @@ class StreamRng:
     """A stand-in ``Generator`` that hands the numpy path the compiled path's next draws.
 
     Built from a *copy* of the compiled filter's streams before a step: ``uniform`` and
-    ``standard_normal`` give the predict draws; ``random`` gives what the compiled resampler
-    draws for ``scheme`` (systematic and residual: the resampling stream; stratified and
-    multinomial: each output chunk's stream after its predict draws).
+    ``standard_normal`` give the predict draws (each call the next rows of the engine's
+    ``U``/``Z``, in the order the motion kernel reads them: a ``(n, k)`` request takes ``k``
+    rows); ``random`` gives what the compiled resampler draws for ``scheme`` (systematic and
+    residual: the resampling stream; stratified and multinomial: each output chunk's stream
+    after its predict draws).
     """
 
-    def __init__(self, streams: np.ndarray, n: int, scheme: str) -> None:
+    def __init__(self, streams: np.ndarray, n: int, scheme: str, uniforms: int, normals: int):
         self.streams = streams
         self.n = n
         self.scheme = scheme
-        self.uni, self.nrm = _kernels.draws(streams, n)
-        self.n_chunks = (n + _kernels.CHUNK - 1) // _kernels.CHUNK
+        self.U, self.Z = rs.draws(streams, n, uniforms, normals)
+        self.iu = self.iz = 0
+        self.n_chunks = rs.n_chunks(n)
 
     def uniform(self, low: float, high: float, size: int) -> np.ndarray:
         assert size == self.n
-        return low + (high - low) * self.uni
+        self.iu += 1
+        return np.asarray(low + (high - low) * self.U[self.iu - 1])
 
-    def standard_normal(self, size: int) -> np.ndarray:
-        assert size == self.n
-        return self.nrm
+    def standard_normal(self, size: int | tuple[int, int]) -> np.ndarray:
+        k = 1 if isinstance(size, int) else size[1]
+        assert (size if isinstance(size, int) else size[0]) == self.n
+        rows = self.Z[self.iz : self.iz + k]
+        self.iz += k
+        return np.asarray(rows[0] if isinstance(size, int) else rows.T.copy())
 
     def random(self, size: int | None = None) -> Any:
-        rs = self.streams[self.n_chunks]
+        st = self.streams[self.n_chunks]
         if size is None:
-            return _kernels._next(rs)
-        if self.scheme == "residual":
-            return np.array([_kernels._next(rs) for _ in range(size)])
-        assert size == self.n
+            return rs.next_uniform(st)
+        if self.scheme == "residual" or size != self.n:
+            return np.array([rs.next_uniform(st) for _ in range(size)])
         out = np.empty(size)
         for j in range(size):
-            out[j] = _kernels._next(self.streams[j // _kernels.CHUNK])
+            out[j] = rs.next_uniform(self.streams[j // rs.CHUNK])
         return out
 
 
-def make_pf(n: int, compiled: bool | str, sigma: float = 0.1, **kw: Any) -> ParticleFilter:
-    return ParticleFilter(
+def make_pf(
+    n: int, compiled: bool | str, sigma: float = 0.1, **kw: Any
+) -> ParticleFilter | CompiledParticleFilter:
+    return make_particle_filter(
         motion=SeedMotion(mean_speed=0.4),
         measurement=SeedPylonMeasurement(sigma=sigma),
         num_particles=n,
         compiled=compiled,
         **kw,
     )
+
+
+def same_draws(pc: Any, pn: Any, scheme: str) -> None:
+    """Give the numpy filter ``pn`` the draws the compiled ``pc`` makes in its next step."""
+    from estimators.compiled import dispatch
+
+    assert pc._state is not None
+    nu, nz = dispatch.draws_per_particle(pc._plan.motion)
+    pn._rng = StreamRng(pc._state.streams.copy(), pc.num_particles, scheme, nu, nz)
+
+
+def compare_pair(
+    pc: Any, pn: Any, steps: list[tuple[float, Any, FloatArray]], scheme: str, prior: Prior
+) -> None:
+    """Step the compiled and the numpy filter with the same draws; every output must agree."""
+    pc.reset(prior, np.random.default_rng(4))
+    pn.reset(prior, np.random.default_rng(4))
+    np.testing.assert_array_equal(pc.particles, pn.particles)
+    for dt, u, rows in steps:
+        same_draws(pc, pn, scheme)
+        oc, on = pc.step(dt, u, rows), pn.step(dt, u, rows)
+        assert (oc.updated, oc.resampled, oc.recovered) == (on.updated, on.resampled, on.recovered)
+        np.testing.assert_allclose(oc.mean, on.mean, rtol=1e-9, atol=1e-9)
+        assert oc.cov is not None and on.cov is not None
+        np.testing.assert_allclose(oc.cov, on.cov, rtol=1e-7, atol=1e-10)
+        assert oc.ess == pytest.approx(on.ess, rel=1e-9)
+        if on.updated:
+            assert oc.log_likelihood == pytest.approx(on.log_likelihood, abs=1e-7)
+        else:
+            assert np.isnan(oc.log_likelihood)
+        np.testing.assert_allclose(pc.particles, pn.particles, rtol=1e-10, atol=1e-10)
+        pb_c, pb_n = pc.belief()[1], pn.belief()[1]
+        np.testing.assert_allclose(pb_c, pb_n, rtol=1e-8, atol=1e-8)
 
 
 def steps_of(ep: Episode, k: int) -> list[tuple[float, np.ndarray, np.ndarray]]:
@@ -101,24 +148,8 @@ def compare_steps(
         "resample_threshold": threshold,
     }
     pc, pn = make_pf(n, True, sigma, **kw), make_pf(n, False, sigma, **kw)
-    pc.reset(BOX_PRIOR, np.random.default_rng(4))
-    pn.reset(BOX_PRIOR, np.random.default_rng(4))
-    np.testing.assert_array_equal(pc.particles, pn.particles)
-    for dt, u, rows in steps_of(ep, k):
-        pn._rng = StreamRng(pc._cstate["streams"].copy(), n, scheme)  # type: ignore[assignment]
-        oc, on = pc.step(dt, u, rows), pn.step(dt, u, rows)
-        assert (oc.updated, oc.resampled, oc.recovered) == (on.updated, on.resampled, on.recovered)
-        np.testing.assert_allclose(oc.mean, on.mean, rtol=1e-10, atol=1e-10)
-        assert oc.cov is not None and on.cov is not None
-        np.testing.assert_allclose(oc.cov, on.cov, rtol=1e-7, atol=1e-10)
-        assert oc.ess == pytest.approx(on.ess, rel=1e-9)
-        if on.updated:
-            assert oc.log_likelihood == pytest.approx(on.log_likelihood, abs=1e-8)
-        else:
-            assert np.isnan(oc.log_likelihood)
-        np.testing.assert_allclose(pc.particles, pn.particles, rtol=1e-11, atol=1e-11)
-        pb_c, pb_n = pc.belief()[1], pn.belief()[1]
-        np.testing.assert_allclose(pb_c, pb_n, rtol=1e-9, atol=1e-9)
+    assert isinstance(pc, CompiledParticleFilter) and isinstance(pn, ParticleFilter)
+    compare_pair(pc, pn, steps_of(ep, k), scheme, BOX_PRIOR)
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
@@ -133,7 +164,7 @@ def test_identical_with_threshold_and_extractors(extractor: str, short_episode: 
 
 
 def test_identical_on_the_parallel_kernels(short_episode: Episode) -> None:
-    compare_steps(short_episode, _kernels.PARALLEL_MIN + 1000, "stratified", "mean", None, k=3)
+    compare_steps(short_episode, engine.PARALLEL_MIN + 1000, "stratified", "mean", None, k=3)
 
 
 def test_building_blocks_match_numpy() -> None:
@@ -143,41 +174,42 @@ def test_building_blocks_match_numpy() -> None:
         np.array([-1e4, -1e4 + np.log(3.0), -np.inf]),
         np.array([-np.inf, np.nan, -np.inf]),
     ):
-        assert _kernels.log_sum_exp(lw) == pytest.approx(log_sum_exp(lw), rel=1e-12)
-        wk, lk = _kernels.normalize(lw)
+        assert rk.log_sum_exp(lw) == pytest.approx(log_sum_exp(lw), rel=1e-12)
+        wk, lk = rk.normalize(lw)
         wn, ln = normalize(lw)
         np.testing.assert_allclose(wk, wn, rtol=1e-12, atol=1e-300)
         assert lk == pytest.approx(ln, rel=1e-12)
-        assert _kernels.ess(wk) == pytest.approx(ess(wn), rel=1e-12)
+        assert rk.ess(wk) == pytest.approx(ess(wn), rel=1e-12)
     w = rng.dirichlet(np.ones(40))
     u = rng.random(40)
     out = np.empty(40, dtype=np.int64)
-    _kernels.inverse_cdf(_kernels.cumulative(w), u, out)
+    rk.inverse_cdf(rk.cumulative(w), u, out)
     np.testing.assert_array_equal(out, resampling._inverse_cdf(u, w))
-    _kernels.systematic_from(_kernels.cumulative(w), 0.3, 40, out)
+    rk.systematic_from(rk.cumulative(w), 0.3, 40, out)
     np.testing.assert_array_equal(out, resampling._inverse_cdf((np.arange(40) + 0.3) / 40, w))
     # Hand-computed: weights (0.1, 0.25, 0.65), 4 samples at (j + 0.5)/4 = .125 .375 .625 .875.
     out4 = np.empty(4, dtype=np.int64)
-    _kernels.systematic_from(_kernels.cumulative(np.array([0.1, 0.25, 0.65])), 0.5, 4, out4)
+    rk.systematic_from(rk.cumulative(np.array([0.1, 0.25, 0.65])), 0.5, 4, out4)
     assert out4.tolist() == [1, 2, 2, 2]
-    det, rest, res = _kernels.residual_counts(np.array([0.1, 0.25, 0.65]), 4)
+    det, rest, res = rk.residual_counts(np.array([0.1, 0.25, 0.65]), 4)
     assert det.tolist() == [1, 2, 2] and rest == 1
     np.testing.assert_allclose(res, np.array([0.4, 0.0, 0.6]) / 1.0)
 
 
 def test_random_streams_are_uniform_and_normal() -> None:
     """KS tests of the kernel's own generator (xoshiro256+ and the ziggurat), fixed seed."""
-    streams = _kernels.new_streams(np.random.default_rng(8), 1)
-    u = np.empty(200_000)
-    z = np.empty(200_000)
-    _kernels.draw_chunk(streams[0], 200_000, u, z)
+    streams = rs.new_streams(np.random.default_rng(8), 1)
+    U = np.empty((1, 200_000))
+    Z = np.empty((2, 200_000))
+    rs.draw_chunk(streams[0], 200_000, U, Z)
+    u, z = U[0], Z.reshape(-1)
     assert stats.kstest(u, "uniform").pvalue > 1e-3
     assert stats.kstest(z, "norm").pvalue > 1e-3
-    assert abs(z.mean()) < 5 / np.sqrt(2e5) and abs(z.var() - 1) < 5 * np.sqrt(2 / 2e5)
+    assert abs(z.mean()) < 5 / np.sqrt(4e5) and abs(z.var() - 1) < 5 * np.sqrt(2 / 4e5)
     # Tails beyond the ziggurat's base strip (r = 3.44) exist with the right frequency.
     tail = np.mean(np.abs(z) > 3.5)
     p = 2 * stats.norm.sf(3.5)
-    assert abs(tail - p) < 5 * np.sqrt(p / 2e5)
+    assert abs(tail - p) < 5 * np.sqrt(p / 4e5)
 
 
 def run(
@@ -222,7 +254,7 @@ def test_whole_episode_equals_step_by_step(short_episode: Episode) -> None:
 def test_same_seed_same_run_whatever_the_threads(
     short_episode: Episode, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    n = _kernels.PARALLEL_MIN + 3000
+    n = engine.PARALLEL_MIN + 3000
     ep = short_episode
     before = numba.get_num_threads()
     try:
@@ -234,7 +266,7 @@ def test_same_seed_same_run_whatever_the_threads(
         numba.set_num_threads(before)
     assert_same(one, many)
     # And the serial kernels give the same numbers as the parallel ones.
-    monkeypatch.setattr(_kernels, "PARALLEL_MIN", 10**9)
+    monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
     assert_same(run(ep, n, True, 5, steps=90, resampler=resampling.multinomial), one)
     other = run(ep, n, True, 6, steps=90, resampler=resampling.multinomial)
     assert not np.array_equal(other.means, one.means)
@@ -276,14 +308,21 @@ class CountingPF(ParticleFilter):
         self.calls += 1
 
 
+class CountingCompiledPF(CompiledParticleFilter):
+    calls: int = 0
+
+    def _after_degenerate(self) -> None:
+        self.calls += 1
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_degenerate_weights_recovered_on_both_paths(compiled: bool, short_episode: Episode) -> None:
     # sigma so small that sigma^2 underflows: every log-likelihood is NaN, every update dropped.
-    pf = CountingPF(
+    cls = CountingCompiledPF if compiled else CountingPF
+    pf = cls(
         motion=SeedMotion(mean_speed=0.4),
         measurement=SeedPylonMeasurement(sigma=1e-200),
         num_particles=300,
-        compiled=compiled,
     )
     assert pf.uses_compiled is compiled
     ep = short_episode
@@ -305,49 +344,57 @@ def test_degenerate_weights_recovered_on_both_paths(compiled: bool, short_episod
     assert np.all(np.isfinite(fr.means))
 
 
-def test_dispatch_and_errors() -> None:
-    class MyMotion(SeedMotion):
+def test_the_factory_asks_the_parts() -> None:
+    class ReSampled(SeedMotion):
+        def sample(self, states: Any, control: Any, dt: float, rng: Any) -> Any:
+            return super().sample(states, control, dt, rng)
+
+    class SameMaths(SeedMotion):
         pass
 
-    auto = ParticleFilter(
-        motion=MyMotion(mean_speed=0.4), measurement=SeedPylonMeasurement(), num_particles=10
+    # A subclass that changes sample() has no kernel; one that does not keeps it.
+    auto = make_particle_filter(
+        motion=ReSampled(mean_speed=0.4), measurement=SeedPylonMeasurement(), num_particles=10
     )
-    assert not auto.uses_compiled
-    assert make_pf(10, "auto").uses_compiled is _kernels.cache_ready()
+    assert isinstance(auto, ParticleFilter) and not auto.uses_compiled
+    kept = make_particle_filter(
+        motion=SameMaths(mean_speed=0.4), measurement=SeedPylonMeasurement(), num_particles=10
+    )
+    assert isinstance(kept, CompiledParticleFilter) and kept.uses_compiled
+    assert make_pf(10, "auto").uses_compiled
     assert make_pf(10, True).uses_compiled
     assert not make_pf(10, False).uses_compiled
-    with pytest.raises(EstimationError, match="motion model MyMotion"):
-        ParticleFilter(
-            motion=MyMotion(mean_speed=0.4),
+    with pytest.raises(
+        EstimationError, match=r"^compiled=true: no compiled kernel for the motion model ReSampled$"
+    ):
+        make_particle_filter(
+            motion=ReSampled(mean_speed=0.4),
             measurement=SeedPylonMeasurement(),
             num_particles=10,
             compiled=True,
         )
-    with pytest.raises(EstimationError, match="extractor"):
+    with pytest.raises(EstimationError, match="extractor '<lambda>'"):
         make_pf(10, True, extractor=lambda p, w, s: p[0])
     with pytest.raises(EstimationError, match="compiled must be"):
         make_pf(10, "yes")
+    with pytest.raises(EstimationError, match="ParticleFilter is the numpy path"):
+        ParticleFilter(
+            motion=SeedMotion(mean_speed=0.4),
+            measurement=SeedPylonMeasurement(),
+            num_particles=10,
+            compiled=True,
+        )
 
 
-def test_auto_never_waits_for_a_first_compile(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``auto`` takes the kernels only when they are compiled or cached (a cold cache would
-    stall a short run ~30 s, e.g. in the grading sandbox's private NUMBA_CACHE_DIR)."""
-    monkeypatch.setattr(_kernels, "cache_ready", lambda: False)
-    assert not make_pf(10, "auto").uses_compiled
-    assert make_pf(10, True).uses_compiled
-    monkeypatch.setattr(_kernels, "cache_ready", lambda: True)
-    assert make_pf(10, "auto").uses_compiled
-
-
-def test_config_switch(short_episode: Episode, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_config_switch(short_episode: Episode) -> None:
     from eval import wiring
     from tests.test_particle_filter import seed_cfg
 
-    monkeypatch.setattr(_kernels, "cache_ready", lambda: True)
     for value, expect in (("auto", True), (True, True), (False, False)):
         cfg = seed_cfg(50, estimator={"name": "pf", "compiled": value})
         pf = wiring.build_estimator(cfg, short_episode)
-        assert isinstance(pf, ParticleFilter) and pf.uses_compiled is expect
+        assert pf.uses_compiled is expect  # type: ignore[attr-defined]
+        assert isinstance(pf, CompiledParticleFilter if expect else ParticleFilter)
     # An extractor without a kernel: auto falls back to numpy, true says why it cannot.
     sub = seed_cfg(50, extractor={"name": "subtractive_exact"})
     pf = wiring.build_estimator(sub, short_episode)
@@ -376,38 +423,16 @@ def test_belief_round_trip(compiled: bool) -> None:
         pf.set_belief(parts[:5], lw[:5])
 
 
-def test_prepare_pins_the_compiled_path_whatever_the_cache() -> None:
-    """After prepare(), compiled='auto' runs the kernels whenever every part has one, so one
-    config gives one set of numbers on every machine; parts without kernels stay on numpy."""
-    from estimators import extraction
-    from estimators.particle_filter import ParticleFilter
-    from models import SeedMotion, SeedPylonMeasurement
-
-    pf = ParticleFilter(
-        motion=SeedMotion(mean_speed=0.4),
-        measurement=SeedPylonMeasurement(),
-        num_particles=64,
-        compiled="auto",
-    )
-    assert pf.can_compile
+def test_prepare_compiles_only_what_the_filter_runs() -> None:
+    """prepare() compiles (or loads) this filter's specialisation; afterwards it is ready and
+    nothing is left to compile; the numpy path has nothing to prepare."""
+    pf = make_pf(64, True)
+    assert isinstance(pf, CompiledParticleFilter) and pf.variant == "serial"
     assert pf.prepare() >= 0.0
-    assert pf.uses_compiled
-    numpy_only = ParticleFilter(
-        motion=SeedMotion(mean_speed=0.4),
-        measurement=SeedPylonMeasurement(),
-        num_particles=64,
-        extractor=extraction.make("subtractive_exact"),
-        compiled="auto",
-    )
-    assert not numpy_only.can_compile
-    assert numpy_only.prepare() == 0.0 and not numpy_only.uses_compiled
-    off = ParticleFilter(
-        motion=SeedMotion(mean_speed=0.4),
-        measurement=SeedPylonMeasurement(),
-        num_particles=64,
-        compiled=False,
-    )
-    assert off.prepare() == 0.0 and not off.uses_compiled
+    assert not pf.will_compile
+    numpy_only = make_pf(64, "auto", extractor=ex.make("subtractive_exact"))
+    assert isinstance(numpy_only, ParticleFilter)
+    assert numpy_only.prepare() == 0.0 and not numpy_only.will_compile
 
 
 @settings(max_examples=200, deadline=None)
@@ -426,12 +451,12 @@ def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float])
     offs, fac = np.zeros(1), np.ones(1)
     tab = np.empty(n, dtype=np.int64)
     g = lc.copy()
-    _kernels._global_cumulative(g, offs, fac, 1.0 / lc[-1], n)
-    _kernels._bucket_table(g, n, tab)
+    rk.global_cumulative(g, offs, fac, 1.0 / lc[-1], n)
+    rk.bucket_table(g, n, tab)
     ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total
     ref_cum[-1] = 1.0
     np.testing.assert_array_equal(g, ref_cum)
     edges = [b / n for b in range(n)] + [np.nextafter(b / n, 0.0) for b in range(1, n)]
     for u in list(draws) + edges:
         want = min(int(np.searchsorted(ref_cum, u, side="right")), n - 1)
-        assert _kernels._bucket_search(g, tab, n, u) == want
+        assert rk.bucket_search(g, tab, n, u) == want

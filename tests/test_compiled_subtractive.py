@@ -1,6 +1,7 @@
-"""The compiled fast subtractive clustering (:mod:`estimators._subtractive`) against the numpy
-:func:`estimators.extraction.subtractive`: the same particle on random clouds, hand-computed
-potentials, and the compiled PF episode with it equal to the numpy path fed the same draws."""
+"""The compiled fast subtractive clustering (:mod:`estimators.compiled.subtractive`) against
+the numpy :func:`estimators.extraction.subtractive`: the same particle on random clouds,
+hand-computed potentials, and the compiled PF episode with it equal to the numpy path fed the
+same draws."""
 
 from __future__ import annotations
 
@@ -13,15 +14,23 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from datasets.types import Episode
-from estimators import _subtractive, resampling, run_filter
 from estimators import extraction as ex
-from estimators.particle_filter import compiled_extractor, compiled_support
+from estimators import resampling, run_filter
+from estimators.compiled import compiled_extractor, compiled_support
+from estimators.compiled import subtractive as _subtractive
 from eval import metrics
 from eval.runner import make_rng
 from models import SeedMotion, SeedPylonMeasurement
 from models.base import POSE_SPACE
 from models.errors import EstimationError
-from tests.test_compiled import BOX_PRIOR, CountingPF, compare_steps, make_pf, run
+from tests.test_compiled import (
+    BOX_PRIOR,
+    CountingCompiledPF,
+    CountingPF,
+    compare_steps,
+    make_pf,
+    run,
+)
 
 
 def numpy_rows(pos: np.ndarray, w: np.ndarray, radius: float, m: int) -> np.ndarray:
@@ -284,11 +293,10 @@ def test_degenerate_weights_with_subtractive(compiled: bool, short_episode: Epis
     """Every update degenerate (sigma^2 underflows: NaN log-likelihoods): the update is dropped
     on both paths and the clustering runs on the previous (uniform) weights: finite estimates,
     the same on both paths for the same draws."""
-    pf = CountingPF(
+    pf = (CountingCompiledPF if compiled else CountingPF)(
         motion=SeedMotion(mean_speed=0.4),
         measurement=SeedPylonMeasurement(sigma=1e-200),
         num_particles=200,
-        compiled=compiled,
         extractor=ex.subtractive,
     )
     assert pf.uses_compiled is compiled

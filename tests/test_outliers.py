@@ -109,7 +109,9 @@ def _ate(likelihood: dict[str, object], outliers: float, seed: int) -> float:
     ep = simulate_episode(SimConfig(lidar_outlier=outliers), seed=seed)
     assert ep.truth is not None
     cfg = {
-        "estimator": {"name": "pf"},
+        # The numpy path: the bounds below were measured on its draws (the compiled path's
+        # robust likelihoods equal it fed the same draws: tests/test_compiled_models.py).
+        "estimator": {"name": "pf", "compiled": False},
         "motion": {"name": "seed", "sigma_yaw": 0.024, "mean_speed": None},
         "measurement": {"name": "seed", "sigma": 0.1, "landmark": None},
         "particles": 500,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from estimators.compiled.filter import CompiledParticleFilter
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
 from estimators.proposal import LinearisedProposal
@@ -24,7 +25,11 @@ def _pf(*overrides: str) -> ParticleFilter:
 
 def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
     for overrides in ((), ("experiment=lab4_report",)):
-        pf = _pf(*overrides)
+        # Every technique off: the factory takes the compiled path (which has none of them).
+        cfg = compose(["dataset=sim", "dataset.n_steps=300", *overrides])
+        est = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+        assert isinstance(est, CompiledParticleFilter)
+        pf = _pf(*overrides, "estimator.compiled=false")
         assert pf.regularisation is None and pf.tempering is None
         assert pf.kld is None and pf.resetting is None
 

@@ -1,4 +1,4 @@
-"""estimators._vmath: the vectorisable exp and sincos against numpy (ulp bounds) and by hand."""
+"""models.kernels.vmath: the vectorisable exp and sincos against numpy (ulp bounds) and by hand."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimators._vmath import KERNEL_FASTMATH as _FM
-from estimators._vmath import vexp, vsincos
+from models.kernels.vmath import KERNEL_FASTMATH as _FM
+from models.kernels.vmath import vexp, vsincos
 
 
 # Loops compiled with the kernels' own fastmath flags: the functions must stay accurate when

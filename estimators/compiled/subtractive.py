@@ -1,8 +1,8 @@
 """Compiled (numba) fast subtractive clustering: the kernel of :func:`extraction.subtractive`.
 
-Recommended import: ``from estimators import _subtractive`` (private: the public entry points
+Recommended import: ``from estimators.compiled import subtractive`` (the public entry points
 are :func:`estimators.extraction.subtractive` on the numpy path and the PF's compiled path,
-which calls :func:`pick` from :func:`estimators._kernels.episode`).
+which calls :func:`pick` from :func:`estimators.compiled.step.episode`).
 
 :func:`pick` returns the particle that :func:`estimators.extraction.subtractive` returns for the
 same positions, weights, ``radius`` and ``candidates``, by the same steps:
@@ -26,7 +26,7 @@ same positions, weights, ``radius`` and ``candidates``, by the same steps:
 Step 3 runs in two stages with the same answer as evaluating every candidate exactly
 (:func:`best_row`): every candidate's potential with a cheaper exponential (a degree-7
 polynomial, relative error below :data:`SCREEN_REL` = 1e-8: :func:`screened_potentials`), then
-the exact potential (:func:`estimators._vmath.vexp`, 2 ulp) only for the candidates within that
+the exact potential (:func:`models.kernels.vmath.vexp`, 2 ulp) only for the candidates within that
 error of the best, which include every maximiser (on the seed PF's clouds: one candidate).
 The pair loops (``candidates x N`` kernel evaluations, the dominant cost) have no calls in
 their innermost loop but the inlined exponential, so LLVM vectorises them.
@@ -41,8 +41,9 @@ scale). Positions that are not all finite (where the numpy method raises) never 
 the grid: the ranks are then the weights. ``subtractive_exact`` has no kernel (its O(N^2) cost
 is the point of the fast method).
 
-numba's on-disk cache of :func:`estimators._kernels.episode`, which inlines :func:`pick`, does
-not notice edits to this file: after changing it, delete ``estimators/__pycache__/*.nb[ic]``.
+numba's on-disk cache of :func:`estimators.compiled.step.episode`, which inlines :func:`pick`, does
+not notice edits to this file: after changing it, run ``python -m estimators.compiled.cache
+--clear``.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ import math
 import numba as nb
 import numpy as np
 
-from estimators._vmath import (
+from models.kernels.vmath import (
     _LN2_HI,
     _LN2_LO,
     _LOG2E,
@@ -278,7 +279,7 @@ def _exp_screen(x):
 @_jit
 def _pair_potentials(x, y, w, radius, rows, exact):
     """``sum_j w_j exp(max(-alpha |p_i - p_j|^2, -700))`` for ``i`` in ``rows``, the
-    exponential :func:`~estimators._vmath.vexp` if ``exact`` else :func:`_exp_screen` (the
+    exponential :func:`~models.kernels.vmath.vexp` if ``exact`` else :func:`_exp_screen` (the
     choice is loop-invariant: LLVM hoists it out of the vectorised inner loop)."""
     n = x.shape[0]
     alpha = 4.0 / (radius * radius)

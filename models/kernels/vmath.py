@@ -1,6 +1,6 @@
 """Branch-free ``exp`` and ``sincos`` that LLVM can vectorise inside numba loops.
 
-Recommended import: ``from estimators import _vmath`` (private; used by the compiled kernels).
+Recommended import: ``from models.kernels import vmath`` (used by the compiled kernels).
 
 numba turns ``math.exp`` and ``math.sin`` into calls to the C library, one element at a time:
 a loop that calls them is never vectorised unless numba finds Intel's SVML, which PyPI's
@@ -15,7 +15,7 @@ there, below 1e-307) and for ``-inf``; ``vsincos`` within 2 ulp on ``|x| <= 1e5`
 kernels only pass wrapped angles, ``|x| <= pi``).
 
 numba's on-disk cache of a kernel does not notice edits to the functions it calls from another
-file: after changing this module, delete ``estimators/__pycache__/*.nb[ic]``.
+file: after changing this module, delete ``models/kernels/__pycache__/*.nb[ic]``.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def _bitcast_f64_i64(typingctx, x):
 _i64_as_f64: Any = intrinsic(_bitcast_i64_f64)
 _f64_as_i64: Any = intrinsic(_bitcast_f64_i64)
 
-#: The compiled kernels' fastmath flags (``estimators._kernels``, ``estimators._subtractive``):
+#: The compiled kernels' fastmath flags (:mod:`models.kernels`, :mod:`estimators.compiled`):
 #: no nnan/ninf, since the degenerate-weights branch relies on -inf and NaN.
 KERNEL_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 

@@ -1,0 +1,275 @@
+"""Resampling kernels of the compiled engine, and the weight helpers they share.
+
+Recommended import: ``from estimators.compiled import resample``.
+
+They mirror :mod:`estimators.resampling` (``side="right"`` inverse CDF, last cumulative value
+pinned to 1) and :mod:`estimators.weights`. Inside a step the weights are never written out as
+a global cumulative array: chunk ``c`` keeps its local running sum ``lc`` and two factors, and
+the global cumulative weight of particle ``k`` in chunk ``c`` is
+``(offs[c] + fac[c] lc[k]) / total`` (:func:`gcum`). The ordered schemes (systematic,
+stratified) walk it with the chunk's factors at hand; multinomial draws and residual
+resampling's remainder use an exact bucket table (:func:`bucket_table`), O(1) expected per
+draw, the same ancestors as a binary search.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import prange
+
+from estimators.compiled.streams import CHUNK, next_uniform
+from models.kernels.common import kernel as _jit
+
+# Resampler codes (the names of estimators.resampling).
+MULTINOMIAL, STRATIFIED, SYSTEMATIC, RESIDUAL = 0, 1, 2, 3
+RESAMPLER_CODES = {
+    "multinomial": MULTINOMIAL,
+    "stratified": STRATIFIED,
+    "systematic": SYSTEMATIC,
+    "residual": RESIDUAL,
+}
+
+
+@_jit
+def log_sum_exp(lw):
+    """As :func:`estimators.weights.log_sum_exp`: NaN counts as ``-inf``."""
+    m = -np.inf
+    for v in lw:
+        if v > m:  # NaN compares False
+            m = v
+    if not (m > -np.inf and m < np.inf):
+        return -np.inf if m == -np.inf else m
+    s = 0.0
+    for v in lw:
+        if v > -np.inf:
+            s += math.exp(v - m)
+    return m + math.log(s)
+
+
+@_jit
+def normalize(lw):
+    """As :func:`estimators.weights.normalize`: ``(weights, log-normaliser)``."""
+    n = lw.shape[0]
+    lse = log_sum_exp(lw)
+    w = np.empty(n)
+    if not (lse > -np.inf and lse < np.inf):
+        w[:] = 1.0 / n
+        return w, -np.inf
+    s = 0.0
+    for i in range(n):
+        v = lw[i]
+        w[i] = math.exp(v - lse) if v > -np.inf else 0.0
+        s += w[i]
+    for i in range(n):
+        w[i] /= s
+    return w, lse
+
+
+@_jit
+def ess(w):
+    """``1 / sum(w^2)`` of normalised weights."""
+    s = 0.0
+    for v in w:
+        s += v * v
+    return 1.0 / s
+
+
+@_jit
+def cumulative(w):
+    """``cumsum(w) / total`` with the last value pinned to 1 (sequential, as numpy's)."""
+    n = w.shape[0]
+    c = np.empty(n)
+    s = 0.0
+    for i in range(n):
+        s += w[i]
+        c[i] = s
+    total = c[n - 1]
+    for i in range(n):
+        c[i] /= total
+    c[n - 1] = 1.0
+    return c
+
+
+@_jit
+def _search_right(cum, lo, hi, u):
+    """Number of entries of ``cum[:hi]`` that are ``<= u``, searching from ``lo``."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if cum[mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@_jit
+def inverse_cdf(cum, u, out):
+    """``out = min(searchsorted(cum, u, side="right"), N - 1)`` for unsorted ``u``."""
+    n = cum.shape[0]
+    for j in range(u.shape[0]):
+        k = _search_right(cum, 0, n, u[j])
+        out[j] = k if k < n else n - 1
+
+
+@_jit
+def inverse_cdf_sorted(cum, u, out):
+    """:func:`inverse_cdf` for ascending ``u``: one merge, O(N + M)."""
+    n = cum.shape[0]
+    k = 0
+    for j in range(u.shape[0]):
+        while k < n and cum[k] <= u[j]:
+            k += 1
+        out[j] = k if k < n else n - 1
+
+
+@_jit
+def systematic_from(cum, u0, m, out):
+    """Systematic ancestors for the offset ``u0``: positions ``(j + u0) / m``."""
+    n = cum.shape[0]
+    k = 0
+    for j in range(m):
+        u = (j + u0) / m
+        while k < n and cum[k] <= u:
+            k += 1
+        out[j] = k if k < n else n - 1
+
+
+@_jit
+def residual_counts(w, m):
+    """The deterministic part of residual resampling: ``(ancestors, rest, residual weights)``."""
+    n = w.shape[0]
+    copies = np.empty(n, dtype=np.int64)
+    total = 0
+    for i in range(n):
+        copies[i] = np.int64(math.floor(m * w[i]))
+        total += copies[i]
+    det = np.empty(total, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        for _ in range(copies[i]):
+            det[k] = i
+            k += 1
+    res = np.empty(n)
+    s = 0.0
+    for i in range(n):
+        r = m * w[i] - copies[i]
+        res[i] = r if r > 0.0 else 0.0
+        s += res[i]
+    if s <= 0.0:
+        for i in range(n):
+            res[i] = w[i]
+        s = 0.0
+        for i in range(n):
+            s += res[i]
+    for i in range(n):
+        res[i] /= s
+    return det, m - total, res
+
+
+@_jit
+def gcum(lc, offs, fac, inv_total, n, k):
+    """The global cumulative weight of particle ``k`` (the last one pinned to 1)."""
+    if k >= n - 1:
+        return 1.0
+    c = k // CHUNK
+    return (offs[c] + fac[c] * lc[k]) * inv_total
+
+
+@_jit
+def gsearch(lc, offs, fac, inv_total, n, u):
+    """``min(#{k : gcum(k) <= u}, n - 1)`` by binary search."""
+    lo = 0
+    hi = n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if gcum(lc, offs, fac, inv_total, n, mid) <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < n else n - 1
+
+
+@_jit
+def global_cumulative(lc, offs, fac, inv_total, n):
+    """``lc`` made the global cumulative weight in place (last value pinned to 1)."""
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in range(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        g = lc[lo:hi]
+        o = offs[c]
+        f = fac[c]
+        for j in range(hi - lo):
+            g[j] = (o + f * g[j]) * inv_total
+    lc[n - 1] = 1.0
+
+
+@_jit
+def bucket_table(gc, n, tab):
+    """``tab[b] = min(#{k : gc[k] <= b / n}, n - 1)`` for the cumulative weights ``gc``, so a
+    draw ``u`` is located from ``tab[floor(u n)]`` in a step or two on average instead of a
+    binary search (multinomial draws, residual resampling's remainder)."""
+    k = 0
+    for b in range(n):
+        u = b / n
+        while k < n - 1 and gc[k] <= u:
+            k += 1
+        tab[b] = k
+
+
+@_jit
+def bucket_search(gc, tab, n, u):
+    """``min(#{k : gc[k] <= u}, n - 1)`` from the bucket table (exact: it walks back if
+    ``u n`` rounded up into the next bucket)."""
+    b = np.int64(u * n)
+    b = b if b < n else n - 1
+    k = tab[b]
+    while k > 0 and gc[k - 1] > u:
+        k -= 1
+    while k < n - 1 and gc[k] <= u:
+        k += 1
+    return k
+
+
+def resample_pass(lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
+    """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
+    multinomial draw from the output chunk's stream) into ``anc``; the next motion step
+    gathers the survivors (:func:`estimators.compiled.step.predict_weigh`).
+
+    The global cumulative weight is ``(offs[c] + fac[c] lc[k]) / total`` for ``k`` in chunk
+    ``c``: the ordered schemes walk it with the chunk's two factors kept at hand, so the
+    cumulative weights are never written out (one parallel region per pass, not two).
+    """
+    n = lc.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        if kind == MULTINOMIAL:  # lc holds the global cumulative (_bucket_table)
+            for j in range(lo, hi):
+                anc[j] = bucket_search(lc, tab, n, next_uniform(streams[c]))
+        else:
+            k = -1
+            kc = 0
+            kend = 0
+            o = 0.0
+            f = 0.0
+            for j in range(lo, hi):
+                off = u0 if kind == SYSTEMATIC else next_uniform(streams[c])
+                u = (j + off) / n
+                if k < 0:
+                    k = gsearch(lc, offs, fac, inv_total, n, u)
+                    kc = k // CHUNK
+                    o = offs[kc]
+                    f = fac[kc]
+                    kend = min(n, (kc + 1) * CHUNK)
+                while k < n - 1 and (o + f * lc[k]) * inv_total <= u:
+                    k += 1
+                    if k == kend and k < n:
+                        kc += 1
+                        o = offs[kc]
+                        f = fac[kc]
+                        kend = min(n, kend + CHUNK)
+                anc[j] = k

@@ -1,0 +1,629 @@
+"""The compiled particle-filter step and episode, generic over the models' kernels.
+
+Recommended import: ``from estimators.compiled import step`` (used by
+:class:`estimators.compiled.filter.CompiledParticleFilter`).
+
+A step is two passes over the particles, both cut into the chunks of
+:mod:`estimators.compiled.streams`:
+
+1. per chunk (:func:`predict_weigh`): the chunk's draws, the motion kernel (gathering the last
+   resampling's survivors on the way, so resampling never copies the cloud in a pass of its
+   own), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
+   likelihood kernel, one row at a time), then the chunk's weights relative to its own
+   maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
+   (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
+   ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
+2. resampling by output chunk against the chunked cumulative weight
+   (:mod:`estimators.compiled.resample`); the next step's first pass gathers the survivors.
+
+Mean and covariance come from sums of residuals ``r = x - ref`` about a reference point, the
+previous step's weighted mean (``ref``, kept with the particles), angle residuals wrapped:
+``mean = ref + E[r]`` (an angle: ``atan2`` of the weighted sines and cosines, as
+:meth:`models.base.StateSpace.weighted_mean`) and
+``cov_ab = E[r_a r_b] - d_a E[r_b] - d_b E[r_a] + d_a d_b`` with ``d = mean - ref``
+(wrapped). That is :meth:`models.base.StateSpace.weighted_cov`'s wrapped residual about the
+mean whenever the cloud's angles lie within pi of the reference, which a tracking cloud does.
+
+Serial and parallel: every pass is compiled twice from the same source, a serial version
+(small ``N``, where thread start-up costs more than it saves) and a ``parallel=True`` one,
+and the episode twice, each calling its own passes, so a run compiles only the one it uses.
+Both give bit-identical results: reductions are done per chunk, then over chunks in order.
+
+Vectorisation: the per-particle loops run over chunk-local views indexed from 0 (so LLVM sees
+non-negative indices) and call only :func:`models.kernels.vmath.vexp` and
+:func:`~models.kernels.vmath.vsincos`, branch-free ``exp`` and ``sincos`` (numba's
+``math.exp``/``math.sin`` are libm calls, one element at a time: PyPI's llvmlite has no
+SVML).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from typing import Any, NamedTuple
+
+import numba as nb
+import numpy as np
+from numba import prange
+from numba.core.errors import TypingError
+from numba.extending import overload
+
+from estimators.compiled import resample as rs
+from estimators.compiled import subtractive
+from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
+from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
+from models.kernels.common import INV_TWO_PI, PI, TWO_PI
+from models.kernels.table import STEP_VALUES
+from models.kernels.vmath import KERNEL_FASTMATH, vexp, vsincos
+
+#: ``N`` from which the parallel passes are used (below it, the serial ones).
+PARALLEL_MIN = 16_384
+
+LOG_TINY = float(np.log(np.finfo(float).tiny))
+
+
+class MaxWeight(NamedTuple):
+    """The extractor :func:`estimators.extraction.max_weight` (first index on ties)."""
+
+    unused: float = 0.0
+
+
+class Mean(NamedTuple):
+    """The extractor :func:`estimators.extraction.mean` (circular for the angles)."""
+
+    unused: float = 0.0
+
+
+class Subtractive(NamedTuple):
+    """The extractor :func:`estimators.extraction.subtractive` (the fast method,
+    :func:`estimators.compiled.subtractive.pick`)."""
+
+    radius: float
+    candidates: int
+
+
+#: The extractor records by extractor name. The extractor is a record, like the models, so a
+#: run compiles only its own (subtractive clustering alone takes longer to compile than the
+#: rest of the engine).
+EXTRACTORS: dict[str, type] = {"max_weight": MaxWeight, "mean": Mean, "subtractive": Subtractive}
+
+# Step flags (Outputs.flags).
+FLAG_RESAMPLED, FLAG_UPDATED, FLAG_RECOVERED, FLAG_INJECT = 1, 2, 4, 8
+
+# Chunk sums, by column: the chunk's largest candidate log-weight, the sum of its weights
+# relative to that maximum and of their squares, 1 if the chunk has a finite weight (its
+# largest relative weight), then the named blocks of Geometry (first moments of the residuals,
+# sine and cosine sums of the angles, second moments).
+COL_MAX, COL_TOTAL, COL_TOTAL_SQ, COL_BEST, COL_FIRST = 0, 1, 2, 3, 4
+
+_FM = KERNEL_FASTMATH
+
+
+class Geometry(NamedTuple):
+    """The state layout the engine needs (from the state space), and the sum columns."""
+
+    d: int  #: state dimension
+    ix: int
+    iy: int
+    iyaw: int
+    icos: int  #: row of cos(yaw) (= d)
+    isin: int  #: row of sin(yaw) (= d + 1)
+    angles: np.ndarray  #: (A,) int64 angle dimensions
+    is_angle: np.ndarray  #: (d,) int64 flags
+    col_trig: int  #: column of the first angle's weighted sine sum (its cosine: + 1)
+    col_second: int  #: first of the d (d + 1) / 2 second moments (a <= b, row-major)
+    width: int  #: columns of the chunk sums
+
+
+def geometry(d: int, pose: tuple[int, int, int], angles: tuple[int, ...]) -> Geometry:
+    """The :class:`Geometry` of a ``d``-dimensional state space."""
+    is_angle = np.zeros(d, dtype=np.int64)
+    is_angle[list(angles)] = 1
+    col_trig = COL_FIRST + d
+    col_second = col_trig + 2 * len(angles)
+    return Geometry(
+        d=d,
+        ix=pose[0],
+        iy=pose[1],
+        iyaw=pose[2],
+        icos=d,
+        isin=d + 1,
+        angles=np.array(angles, dtype=np.int64),
+        is_angle=is_angle,
+        col_trig=col_trig,
+        col_second=col_second,
+        width=col_second + d * (d + 1) // 2,
+    )
+
+
+class Settings(NamedTuple):
+    """The resampler, extractor and step options of one filter."""
+
+    resampler: int  #: estimators.compiled.resample.RESAMPLER_CODES
+    threshold: float  #: <= 0: resample after every update, else when ESS < threshold N
+    uniforms: int  #: draws per particle of the motion kernel
+    normals: int
+    stop_on_degenerate: bool  #: return after a degenerate step (the recovery hook)
+    inject: bool  #: track augmented MCL's averages; return after a step that injects
+    alpha_slow: float
+    alpha_fast: float
+    min_drop: float  #: nats
+
+
+class Inputs(NamedTuple):
+    """An episode's steps as ragged arrays: step ``k`` has ``ctrl_data[ctrl_start[k]:
+    ctrl_start[k + 1]]`` and ``row_data[row_start[k]:row_start[k + 1]]``."""
+
+    ctrl_data: np.ndarray
+    ctrl_start: np.ndarray
+    dts: np.ndarray
+    row_data: np.ndarray
+    row_start: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """Per-step outputs (``T`` steps)."""
+
+    means: np.ndarray  #: (T, d)
+    covs: np.ndarray  #: (T, d, d)
+    ess: np.ndarray
+    ll: np.ndarray
+    flags: np.ndarray  #: int64 FLAG_* bits
+
+
+class Buffers(NamedTuple):
+    """The particle state the kernels read and write (see the filter's EngineState)."""
+
+    P: np.ndarray  #: (d + 2, N) particles
+    Q: np.ndarray  #: spare buffer of P's shape
+    lw: np.ndarray  #: (N,) log-weights, normalised as max(lw - lw_off, log tiny)
+    cand: np.ndarray  #: (N,) spare
+    streams: np.ndarray  #: (chunks + 1, 4) uint64
+    ref: np.ndarray  #: (d,) reference point of the sums (the last weighted mean)
+    avg: np.ndarray  #: (2,) augmented MCL's slow and fast log-likelihood averages (NaN: none)
+
+
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
+    """The chunk's maximum, relative weights (their running sum into ``lc``) and sums."""
+    m = hi - lo
+    cd = cand[lo:hi]
+    lcc = lc[lo:hi]
+    cm = -np.inf
+    bi = 0
+    for j in range(m):
+        if cd[j] > cm:
+            cm = cd[j]
+            bi = j
+    finite = cm > -np.inf and cm < np.inf
+    e = np.empty(m)
+    s = 0.0
+    s2 = 0.0
+    for j in range(m):
+        v = cd[j]
+        x = vexp(v - cm)
+        x = x if (finite and v > -np.inf) else 0.0
+        e[j] = x
+        s += x
+        s2 += x * x
+    acc = 0.0
+    for j in range(m):
+        acc += e[j]
+        lcc[j] = acc
+    d = geo.d
+    r = np.empty((d, m))
+    for a in range(d):
+        xa = P[a, lo:hi]
+        ra = r[a]
+        o = ref[a]
+        if geo.is_angle[a]:
+            for j in range(m):
+                t = xa[j] - o
+                ra[j] = t - TWO_PI * np.floor((t + PI) * INV_TWO_PI)
+        else:
+            for j in range(m):
+                ra[j] = xa[j] - o
+        q = 0.0
+        for j in range(m):
+            q += e[j] * ra[j]
+        sums[c, COL_FIRST + a] = q
+    for k in range(geo.angles.shape[0]):
+        a = geo.angles[k]
+        ssum = 0.0
+        csum = 0.0
+        if a == geo.iyaw:
+            ps = P[geo.isin, lo:hi]
+            pc = P[geo.icos, lo:hi]
+            for j in range(m):
+                ssum += e[j] * ps[j]
+                csum += e[j] * pc[j]
+        else:
+            xa = P[a, lo:hi]
+            for j in range(m):
+                sn, cs = vsincos(xa[j])
+                ssum += e[j] * sn
+                csum += e[j] * cs
+        sums[c, geo.col_trig + 2 * k] = ssum
+        sums[c, geo.col_trig + 2 * k + 1] = csum
+    col = geo.col_second
+    for a in range(d):
+        ra = r[a]
+        for b in range(a, d):
+            rb = r[b]
+            q = 0.0
+            for j in range(m):
+                q += e[j] * ra[j] * rb[j]
+            sums[c, col] = q
+            col += 1
+    sums[c, COL_MAX] = cm
+    sums[c, COL_TOTAL] = s
+    sums[c, COL_TOTAL_SQ] = s2
+    sums[c, COL_BEST] = 1.0 if finite else 0.0
+    argmax[c] = lo + bi
+
+
+def predict_weigh(
+    mrec, qrec, lrec, geo, sv, rows, P, S, anc, gather, lw, uniform_lw, lw_off, cand, lc, ref,
+    streams, sums, argmax, nu, nz,
+):  # fmt: skip
+    """Pass 1: draws, motion (from ``S[:, anc]`` when ``gather``, else ``P`` in place), prior
+    log-weights, the rows' log-likelihood, the chunk sums."""
+    n = P.shape[1]
+    rows_n = P.shape[0]
+    chunks = (n + CHUNK - 1) // CHUNK
+    k_rows = rows.shape[0]
+    lw0 = -math.log(n)
+    for c in prange(chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        m = hi - lo
+        U = np.empty((nu, m))
+        Z = np.empty((nz, m))
+        draw_chunk(streams[c], m, U, Z)
+        if gather:
+            G = np.empty((rows_n, m))
+            ac = anc[lo:hi]
+            for r in range(rows_n):
+                src = S[r]
+                g = G[r]
+                for j in range(m):
+                    g[j] = src[ac[j]]
+            motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
+        else:
+            motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
+        cd = cand[lo:hi]
+        lwc = lw[lo:hi]
+        for j in range(m):
+            if uniform_lw:
+                cd[j] = lw0
+            else:
+                v = lwc[j] - lw_off
+                cd[j] = v if v > LOG_TINY else LOG_TINY
+        if k_rows > 0:
+            ll = lc[lo:hi]
+            tmp = np.empty(m)
+            for j in range(m):
+                ll[j] = 0.0
+            for r in range(k_rows):
+                row_loglik(lrec, qrec, rows[r], P, lo, m, tmp)
+                for j in range(m):
+                    ll[j] += tmp[j]
+            for j in range(m):
+                cd[j] = cd[j] + ll[j]
+        weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c)
+
+
+def reweigh(P, geo, lw, uniform_lw, lw_off, cand, lc, ref, sums, argmax):
+    """Pass 1 without motion: ``cand`` = the current log-weights (a dropped update)."""
+    n = P.shape[1]
+    chunks = (n + CHUNK - 1) // CHUNK
+    lw0 = -math.log(n)
+    for c in prange(chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        for i in range(lo, hi):
+            if uniform_lw:
+                cand[i] = lw0
+            else:
+                v = lw[i] - lw_off
+                cand[i] = v if v > LOG_TINY else LOG_TINY
+        weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c)
+
+
+def gather(P, Q, anc):
+    """``Q[:, j] = P[:, anc[j]]`` (the resampled particles, for the caller to see)."""
+    n = P.shape[1]
+    rows_n = P.shape[0]
+    chunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        a = anc[lo:hi]
+        for r in range(rows_n):
+            src = P[r]
+            dst = Q[r, lo:hi]
+            for j in range(hi - lo):
+                dst[j] = src[a[j]]
+
+
+def _variant(fn: Any, suffix: str, parallel: bool, **bind: Any) -> Any:
+    """``fn`` compiled under another qualified name (numba's cache is keyed by it), with some
+    of its global names bound to other functions (the passes of the same variant)."""
+    g = dict(fn.__globals__)
+    g.update(bind)
+    f = types.FunctionType(fn.__code__, g, fn.__name__ + suffix)
+    f.__qualname__ = fn.__qualname__ + suffix
+    f.__doc__ = fn.__doc__
+    return nb.njit(cache=True, fastmath=_FM, error_model="numpy", parallel=parallel)(f)
+
+
+class Scratch(NamedTuple):
+    """Working arrays of a step, allocated once per filter (see :func:`scratch`)."""
+
+    lc: np.ndarray  #: (N,) running chunk sums of the weights, then cumulative weights
+    anc: np.ndarray  #: (N,) int64 ancestors
+    tab: np.ndarray  #: (N,) int64 bucket table of multinomial/residual resampling
+    wsub: np.ndarray  #: (N,) weights for subtractive clustering
+    sums: np.ndarray  #: (chunks, width) chunk sums
+    argmax: np.ndarray  #: (chunks,) int64 each chunk's max-weight particle
+    offs: np.ndarray  #: (chunks,) cumulative weight before each chunk
+    fac: np.ndarray  #: (chunks,) each chunk's scale factor
+    tot: np.ndarray  #: (width,) the combined sums
+    sv: np.ndarray  #: (STEP_VALUES,) the motion kernel's per-step values
+    er: np.ndarray  #: (d,) E[r]
+    dl: np.ndarray  #: (d,) mean - ref (wrapped for angles)
+    mean: np.ndarray  #: (d,) the weighted mean
+
+
+def scratch(n: int, geo: Geometry) -> Scratch:
+    """The :class:`Scratch` of ``n`` particles."""
+    chunks = (n + CHUNK - 1) // CHUNK
+    return Scratch(
+        lc=np.empty(n),
+        anc=np.zeros(n, dtype=np.int64),
+        tab=np.empty(n, dtype=np.int64),
+        wsub=np.empty(n),
+        sums=np.empty((chunks, geo.width)),
+        argmax=np.empty(chunks, dtype=np.int64),
+        offs=np.empty(chunks),
+        fac=np.empty(chunks),
+        tot=np.empty(geo.width),
+        sv=np.zeros(STEP_VALUES),
+        er=np.empty(geo.d),
+        dl=np.empty(geo.d),
+        mean=np.empty(geo.d),
+    )
+
+
+# The passes the step calls: bound to the serial or the parallel versions by _variant.
+PREDICT_WEIGH: Any = None
+REWEIGH: Any = None
+RESAMPLE: Any = None
+GATHER: Any = None
+FINISH: Any = None
+
+
+def extract(
+    ext: Any, P: Any, geo: Any, cand: Any, lse: Any, bi: Any, mean: Any, wsub: Any, est: Any
+) -> None:
+    """The step's estimate into ``est`` by the extractor record ``ext``: the particle ``bi``
+    (max weight), ``mean``, or subtractive clustering on the weights ``exp(cand - lse)``."""
+    raise NotImplementedError("called from compiled code only")
+
+
+@overload(extract)
+def _extract(ext, P, geo, cand, lse, bi, mean, wsub, est):
+    kind = getattr(ext, "instance_class", None)
+    if kind is MaxWeight:
+
+        def max_weight(ext, P, geo, cand, lse, bi, mean, wsub, est):
+            for a in range(geo.d):
+                est[a] = P[a, bi]
+
+        return max_weight
+    if kind is Mean:
+
+        def weighted_mean(ext, P, geo, cand, lse, bi, mean, wsub, est):
+            for a in range(geo.d):
+                est[a] = mean[a]
+
+        return weighted_mean
+    if kind is Subtractive:
+        pick = subtractive.pick
+
+        def clustering(ext, P, geo, cand, lse, bi, mean, wsub, est):
+            n = P.shape[1]
+            for i in range(n):
+                v = cand[i]
+                wsub[i] = vexp(v - lse) if v > -np.inf else 0.0
+            j = pick(P[geo.ix], P[geo.iy], wsub, ext.radius, ext.candidates)
+            for a in range(geo.d):
+                est[a] = P[a, j]
+
+        return clustering
+    raise TypingError(f"no extractor kernel for {kind!r}")
+
+
+def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, uniform_lw, lw_off):
+    """Everything of step ``k`` after pass 1 (no model in it, so it is compiled once for every
+    model): the degenerate check, the combined sums, the estimate, the covariance, the ESS,
+    the update and the resampling. Returns ``(flags, uniform_lw, lw_off)``; when the update
+    is kept (``FLAG_UPDATED``) the caller swaps ``lw`` and ``cand``; when ``FLAG_RESAMPLED``,
+    ``w.anc`` holds the survivors (the next pass 1 gathers them)."""
+    n = P.shape[1]
+    d = geo.d
+    chunks = (n + CHUNK - 1) // CHUNK
+    resampler = cfg.resampler
+    sums = w.sums
+    tot = w.tot
+    er = w.er
+    dl = w.dl
+    mean = w.mean
+    anc = w.anc
+    lc = w.lc
+    m_all = -np.inf
+    for c in range(chunks):
+        if sums[c, COL_MAX] > m_all:
+            m_all = sums[c, COL_MAX]
+    flags = 0
+    updated = has_rows
+    if not (m_all > -np.inf and m_all < np.inf):
+        # Degenerate: every candidate log-weight is -inf/NaN. Drop the update.
+        flags |= FLAG_RECOVERED
+        updated = False
+        REWEIGH(P, geo, lw, uniform_lw, lw_off, cand, lc, ref, sums, w.argmax)
+        m_all = -np.inf
+        for c in range(chunks):
+            if sums[c, COL_MAX] > m_all:
+                m_all = sums[c, COL_MAX]
+    for q in range(geo.width):
+        tot[q] = 0.0
+    best = -1.0
+    bi = 0
+    for c in range(chunks):
+        f = math.exp(sums[c, COL_MAX] - m_all) if sums[c, COL_MAX] > -np.inf else 0.0
+        w.fac[c] = f
+        w.offs[c] = tot[COL_TOTAL]
+        tot[COL_TOTAL] += f * sums[c, COL_TOTAL]
+        tot[COL_TOTAL_SQ] += f * f * sums[c, COL_TOTAL_SQ]
+        for q in range(COL_FIRST, geo.width):
+            tot[q] += f * sums[c, q]
+        if f * sums[c, COL_BEST] > best:
+            best = f * sums[c, COL_BEST]
+            bi = w.argmax[c]
+    total = tot[COL_TOTAL]
+    inv = 1.0 / total
+    lse = m_all + math.log(total)
+    for a in range(d):
+        er[a] = tot[COL_FIRST + a] * inv
+        mean[a] = ref[a] + er[a]
+        dl[a] = er[a]
+    for q in range(geo.angles.shape[0]):
+        a = geo.angles[q]
+        circ = math.atan2(tot[geo.col_trig + 2 * q] * inv, tot[geo.col_trig + 2 * q + 1] * inv)
+        mean[a] = circ
+        t = circ - ref[a]
+        dl[a] = t - TWO_PI * math.floor((t + PI) / TWO_PI)
+    extract(ext, P, geo, cand, lse, bi, mean, w.wsub, out.means[k])
+    col = geo.col_second
+    for a in range(d):
+        for b in range(a, d):
+            v = tot[col] * inv - dl[a] * er[b] - dl[b] * er[a] + dl[a] * dl[b]
+            out.covs[k, a, b] = v
+            out.covs[k, b, a] = v
+            col += 1
+    for a in range(d):
+        ref[a] = mean[a]
+    sample_size = total * total / tot[COL_TOTAL_SQ]
+    out.ess[k] = sample_size
+    out.ll[k] = lse if updated else np.nan
+    if updated:
+        flags |= FLAG_UPDATED
+        # The update is kept: cand holds the new log-weights (normalised lazily by lse).
+        new_lw = cand
+        lw_off = lse
+        uniform_lw = False
+        if cfg.threshold <= 0.0 or sample_size < cfg.threshold * n:
+            tab = w.tab
+            if resampler == rs.RESIDUAL:
+                wn = np.empty(n)
+                for i in range(n):
+                    v = new_lw[i]
+                    wn[i] = math.exp(v - m_all) * inv if v > -np.inf else 0.0
+                det, rest, res = rs.residual_counts(wn, n)
+                for j in range(det.shape[0]):
+                    anc[j] = det[j]
+                if rest > 0:
+                    rc = rs.cumulative(res)
+                    rs.bucket_table(rc, n, tab)
+                    st = streams[chunks]
+                    for j in range(rest):
+                        anc[det.shape[0] + j] = rs.bucket_search(rc, tab, n, next_uniform(st))
+            else:
+                u0 = next_uniform(streams[chunks]) if resampler == rs.SYSTEMATIC else 0.0
+                if resampler == rs.MULTINOMIAL:
+                    rs.global_cumulative(lc, w.offs, w.fac, inv, n)
+                    rs.bucket_table(lc, n, tab)
+                RESAMPLE(lc, w.offs, w.fac, inv, resampler, u0, streams, anc, tab)
+            uniform_lw = True
+            lw_off = 0.0
+            flags |= FLAG_RESAMPLED
+        if cfg.inject:
+            # Augmented MCL (estimators.recovery.Recovery.after_update): the averages of the
+            # update's log-likelihood; the caller injects after a resampling while the
+            # short-term one is min_drop below the long-term one.
+            if avg[0] == avg[0]:
+                avg[0] += cfg.alpha_slow * (lse - avg[0])
+                avg[1] += cfg.alpha_fast * (lse - avg[1])
+            else:
+                avg[0] = lse
+                avg[1] = lse
+            if (flags & FLAG_RESAMPLED) and avg[0] - avg[1] > cfg.min_drop:
+                flags |= FLAG_INJECT
+    return flags, uniform_lw, lw_off
+
+
+def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_lw, lw_off):
+    """Steps ``k0 .. k1-1`` (see the module docstring): per step the motion kernel's
+    ``prepare``, pass 1 (:func:`predict_weigh`, the only part specialised for the models) and
+    :func:`_finish`.
+
+    Returns ``(next step, P, Q, lw, cand, uniform_lw, lw_off)`` (the buffers swap roles).
+    The normalised log-weights are ``max(lw - lw_off, log(tiny))`` (``-log N`` if
+    ``uniform_lw``). On a degenerate step (every candidate log-weight -inf/NaN) the update is
+    dropped: the weights stay as they were and the step is flagged recovered; with
+    ``cfg.stop_on_degenerate`` the kernel returns after that step so the caller can run a
+    recovery hook before resuming. It also returns after a step flagged ``FLAG_INJECT``.
+    """
+    P = buf.P
+    Q = buf.Q
+    lw = buf.lw
+    cand = buf.cand
+    k = k0
+    pending = False  # w.anc holds survivors not yet gathered (the next pass 1 does it)
+    while k < k1:
+        rows = inp.row_data[inp.row_start[k] : inp.row_start[k + 1]]
+        ctrl = inp.ctrl_data[inp.ctrl_start[k] : inp.ctrl_start[k + 1]]
+        motion_prepare(mrec, ctrl, inp.dts[k], w.sv)
+        if pending:
+            P, Q = Q, P  # the moved survivors go to the spare buffer, read from the old one
+        S = Q if pending else P
+        PREDICT_WEIGH(
+            mrec, qrec, lrec, geo, w.sv, rows, P, S, w.anc, pending, lw, uniform_lw, lw_off,
+            cand, w.lc, buf.ref, buf.streams, w.sums, w.argmax, cfg.uniforms, cfg.normals,
+        )  # fmt: skip
+        flags, uniform_lw, lw_off = FINISH(
+            geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
+            uniform_lw, lw_off,
+        )  # fmt: skip
+        if flags & FLAG_UPDATED:
+            lw, cand = cand, lw
+        pending = (flags & FLAG_RESAMPLED) != 0
+        out.flags[k] = flags
+        k += 1
+        if (flags & FLAG_RECOVERED) and cfg.stop_on_degenerate:
+            break
+        if flags & FLAG_INJECT:
+            break
+    if pending:  # the caller sees the resampled particles
+        GATHER(P, Q, w.anc)
+        P, Q = Q, P
+    return k, P, Q, lw, cand, uniform_lw, lw_off
+
+
+_passes = {
+    "serial": (False, "_serial"),
+    "parallel": (True, "_parallel"),
+}
+EPISODES: dict[str, Any] = {}
+for _name, (_par, _sfx) in _passes.items():
+    _reweigh = _variant(reweigh, _sfx, _par)
+    _resample = _variant(rs.resample_pass, _sfx, _par)
+    EPISODES[_name] = _variant(
+        _episode,
+        _sfx,
+        False,
+        PREDICT_WEIGH=_variant(predict_weigh, _sfx, _par),
+        FINISH=_variant(_finish, _sfx, False, REWEIGH=_reweigh, RESAMPLE=_resample),
+        GATHER=_variant(gather, _sfx, _par),
+    )

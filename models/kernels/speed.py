@@ -1,0 +1,108 @@
+"""Kernels of the speed-state motion and the Lab 3 IMU motion.
+
+Recommended import: ``from models.kernels import speed`` (numba; imported by the engine).
+
+Same conventions as :mod:`models.kernels.seed`; they mirror
+:meth:`models.motion.SpeedStateMotion.sample` (draws ``Z[0..3]``: x, y, yaw, speed) and
+:meth:`models.motion.ImuAccelMotion.sample` (draws ``Z[0..2]``: a_x, a_y, yaw).
+"""
+
+from __future__ import annotations
+
+import math
+
+from models.kernels.common import kernel, wrap_floor
+from models.kernels.vmath import vsincos
+
+SPEED_UNIFORMS, SPEED_NORMALS = 0, 4
+IMU_UNIFORMS, IMU_NORMALS = 0, 3
+
+
+@kernel
+def speed_prepare(rec, ctrl, dt, sv):
+    """Per step: ``cos c, sin c, wrap(c), dt, sqrt(max(dt, 0))`` of the compass yaw ``c``."""
+    c = ctrl[0, 0]
+    sv[0] = math.cos(c)
+    sv[1] = math.sin(c)
+    sv[2] = wrap_floor(c)
+    sv[3] = dt
+    sv[4] = math.sqrt(max(dt, 0.0))
+
+
+@kernel
+def speed_sample(rec, sv, src, s0, dst, d0, m, U, Z):
+    """Rows: x, y, yaw, v, cos(yaw), sin(yaw)."""
+    cc = sv[0]
+    sc = sv[1]
+    wc = sv[2]
+    dt = sv[3]
+    spos = rec.sigma_pos * sv[4]
+    sspd = rec.sigma_speed * sv[4]
+    syaw = rec.sigma_yaw
+    sx = src[0, s0 : s0 + m]
+    sy = src[1, s0 : s0 + m]
+    sv_ = src[3, s0 : s0 + m]
+    px = dst[0, d0 : d0 + m]
+    py = dst[1, d0 : d0 + m]
+    pt = dst[2, d0 : d0 + m]
+    pv = dst[3, d0 : d0 + m]
+    pc = dst[4, d0 : d0 + m]
+    ps = dst[5, d0 : d0 + m]
+    z0 = Z[0]
+    z1 = Z[1]
+    z2 = Z[2]
+    z3 = Z[3]
+    for j in range(m):
+        v = sv_[j]
+        px[j] = (sx[j] + v * cc * dt) + spos * z0[j]
+        py[j] = (sy[j] + v * sc * dt) + spos * z1[j]
+        pv[j] = v + sspd * z3[j]
+        yaw = wrap_floor(wc + syaw * z2[j])
+        pt[j] = yaw
+        s, c = vsincos(yaw)
+        pc[j] = c
+        ps[j] = s
+
+
+@kernel
+def imu_prepare(rec, ctrl, dt, sv):
+    """Per step: the lab's control ``a_x, a_y, yaw`` and the step ``h`` (``fixed_dt``)."""
+    sv[0] = ctrl[0, 1]
+    sv[1] = ctrl[0, 2]
+    sv[2] = ctrl[0, 0]
+    sv[3] = rec.fixed_dt if (rec.fixed_dt > 0.0 and dt > 0.0) else dt
+
+
+@kernel
+def imu_sample(rec, sv, src, s0, dst, d0, m, U, Z):
+    """Rows: x_dot, x, y_dot, y, theta_dot, theta, theta_prev, cos(theta), sin(theta)."""
+    ax0 = sv[0]
+    ay0 = sv[1]
+    yaw0 = sv[2]
+    h = sv[3]
+    z0 = Z[0]
+    z1 = Z[1]
+    z2 = Z[2]
+    for j in range(m):
+        q = s0 + j
+        o = d0 + j
+        xd = src[0, q]
+        x = src[1, q]
+        yd = src[2, q]
+        y = src[3, q]
+        td = src[4, q]
+        th = src[5, q]
+        tp = src[6, q]
+        ax = ax0 + z0[j] * rec.sd_ax
+        ay = ay0 + z1[j] * rec.sd_ay
+        yaw = yaw0 + z2[j] * rec.sd_yaw
+        s, c = vsincos(yaw)
+        dst[0, o] = xd + (ax * c - ay * s) * h
+        dst[1, o] = x + xd * h
+        dst[2, o] = yd + (ax * s + ay * c) * h
+        dst[3, o] = y + yd * h
+        dst[4, o] = wrap_floor(th - tp) / h if h > 0.0 else td
+        dst[5, o] = wrap_floor(yaw)
+        dst[6, o] = th
+        dst[7, o] = c
+        dst[8, o] = s

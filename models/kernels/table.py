@@ -1,0 +1,99 @@
+"""Which jitted functions belong to which parameter record (numba; imported by the engine).
+
+Recommended import: ``from models.kernels import table``.
+
+The compiled engine (:mod:`estimators.compiled`) finds a model's kernels here by the type of
+the record its ``motion_kernel()`` / ``measurement_kernel()`` returns. A model of your own gets
+a kernel by defining a record and two functions and registering them (see
+:func:`register_motion` and :func:`register_measurement`; the docs' compiled-path page has a
+worked example).
+
+Kernel signatures (``m`` particles of a chunk; rows as in :mod:`models.kernels.records`):
+
+* motion ``prepare(rec, ctrl, dt, sv)``: once per step, serially; ``ctrl`` is the step's
+  control as a 2-D array (one row for a 1-D control, ``K`` rows for segments), ``sv`` a
+  float64 scratch vector of :data:`STEP_VALUES` entries the sample function reads;
+* motion ``sample(rec, sv, src, s0, dst, d0, m, U, Z)``: particles ``src[:, s0:s0+m]`` moved
+  into ``dst[:, d0:d0+m]`` (possibly the same memory), every state row and the yaw's cos/sin
+  rows written; ``U`` ``(uniforms, m)`` and ``Z`` ``(normals, m)`` are the chunk's draws;
+* measurement ``loglik(rec, row, P, lo, m, out)``: ``out[j] = log p(row | P[:, lo + j])``;
+* measurement ``d2(rec, row, P, lo, m, out)``: the squared Mahalanobis distance of the row
+  (what the Student-t likelihood needs; ``None`` if the model has none).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+from models.kernels import range_bearing, records, robust, seed, speed, unicycle
+
+#: Length of the per-step scratch vector a motion ``prepare`` fills.
+STEP_VALUES = 16
+
+
+class MotionEntry(NamedTuple):
+    """A motion record's kernels and how many draws each particle takes per step."""
+
+    prepare: Callable[..., Any]
+    sample: Callable[..., Any]
+    uniforms: int
+    normals: int
+
+
+class MeasurementEntry(NamedTuple):
+    """A measurement record's kernels."""
+
+    loglik: Callable[..., Any]
+    d2: Callable[..., Any] | None
+
+
+MOTION: dict[type, MotionEntry] = {
+    records.SeedMotionRecord: MotionEntry(
+        seed.seed_prepare, seed.seed_sample, seed.SEED_UNIFORMS, seed.SEED_NORMALS
+    ),
+    records.SpeedStateRecord: MotionEntry(
+        speed.speed_prepare, speed.speed_sample, speed.SPEED_UNIFORMS, speed.SPEED_NORMALS
+    ),
+    records.ImuAccelRecord: MotionEntry(
+        speed.imu_prepare, speed.imu_sample, speed.IMU_UNIFORMS, speed.IMU_NORMALS
+    ),
+    records.UnicycleRecord: MotionEntry(
+        unicycle.unicycle_prepare,
+        unicycle.unicycle_sample,
+        unicycle.UNICYCLE_UNIFORMS,
+        unicycle.UNICYCLE_NORMALS,
+    ),
+}
+
+MEASUREMENT: dict[type, MeasurementEntry] = {
+    records.PylonRecord: MeasurementEntry(seed.pylon_loglik, seed.pylon_d2),
+    records.RangeBearingRecord: MeasurementEntry(
+        range_bearing.range_bearing_loglik, range_bearing.range_bearing_d2
+    ),
+}
+
+#: The likelihood wrappers' kernels (:mod:`models.kernels.robust`), by record type.
+MIX = robust.mix_chunk
+STUDENT_T = robust.student_chunk
+
+
+def register_motion(
+    record: type,
+    *,
+    prepare: Callable[..., Any],
+    sample: Callable[..., Any],
+    uniforms: int,
+    normals: int,
+) -> None:
+    """Make the engine run ``prepare``/``sample`` (jitted) for motion records of type
+    ``record`` (a flat ``NamedTuple``), drawing ``uniforms`` and ``normals`` per particle."""
+    MOTION[record] = MotionEntry(prepare, sample, int(uniforms), int(normals))
+
+
+def register_measurement(
+    record: type, *, loglik: Callable[..., Any], d2: Callable[..., Any] | None = None
+) -> None:
+    """Make the engine run ``loglik`` (and ``d2`` for a Student-t likelihood) for measurement
+    records of type ``record``."""
+    MEASUREMENT[record] = MeasurementEntry(loglik, d2)
