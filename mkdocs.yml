@@ -87,7 +87,7 @@ nav:
       - Metrics and statistics (RPE, intervals, paired tests): explanation/statistics.md
       - Bad input, outliers and faults: explanation/robustness.md
       - A particle filter that does not lose the robot: explanation/pf-robustness.md
-      - Why the compiled path is fast: explanation/compiled.md
+      - The compiled particle filter: explanation/compiled.md
       - The grader's threat model: explanation/grader-threat-model.md
   - Results:
       - results/index.md

@@ -26,7 +26,7 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
             "--presets",
             "speed_lidar",
             "--preset-sizes",
-            "200",
+            "1000",
             "--out",
             str(out),
         ]
@@ -42,7 +42,8 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     preset = [r for r in rows if r["scenario"] == "speed_lidar"]
     assert {r["implementation"] for r in preset} == {"compiled", "numpy"}
     for r in preset:  # the preset's models on the compiled and the numpy path, both tracking
-        assert int(r["particles"]) == 200 and 0.0 < float(r["ate_m"]) < 1.5, r
+        # (with the techniques off, 200 particles lose the 2 cm lidar on some seeds; 1000 not)
+        assert int(r["particles"]) == 1000 and 0.0 < float(r["ate_m"]) < 1.5, r
         assert float(r["cpu_s_median"]) > 0
     ran = {r["implementation"] for r in runs}
     printed = capsys.readouterr().out

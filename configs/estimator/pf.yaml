@@ -1,8 +1,10 @@
 # The bootstrap particle filter (report, Algorithm 1). Its particle count is the top-level
-# `particles`, its parts the `resampler`, `extractor`, `motion` and `measurement` groups.
+# `particles`, its parts the `resampler`, `extractor`, `motion` and `measurement` groups; the
+# factory builds the compiled or the numpy implementation (docs/explanation/compiled.md).
 _target_: estimators.compiled.make_particle_filter
 name: pf
-# auto: the compiled (numba) kernels when every part is built-in (the seed models, the four
-# resamplers, max_weight/mean), else numpy; true: insist (error if a part has no kernel);
-# false: the numpy path (any user-written model).
+# auto: the compiled (numba) engine when every part has a kernel (every built-in model and
+# likelihood, the four resamplers, max_weight/mean/subtractive, the recoveries) and no pf-block
+# technique is on, else numpy; true: insist (one error line naming the part without a kernel);
+# false: the numpy path (any user-written part).
 compiled: auto

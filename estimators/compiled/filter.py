@@ -198,7 +198,7 @@ class CompiledParticleFilter:
         from estimators.compiled import cache
 
         step = self._engine()
-        return not cache.is_ready(step.EPISODES[self.variant], self._signature())
+        return not cache.is_ready(self._episode(step), self._signature())
 
     def prepare(self) -> float:
         """Compile (or load from numba's cache) the episode kernel this filter runs; returns
@@ -206,8 +206,13 @@ class CompiledParticleFilter:
         serial or parallel) is compiled; later filters with the same parts reuse it."""
         step = self._engine()
         t0 = time.perf_counter()
-        step.EPISODES[self.variant].compile(self._signature())
+        self._episode(step).compile(self._signature())
         return time.perf_counter() - t0
+
+    def _episode(self, step: Any) -> Any:
+        plan = self._plan
+        tag = step.record_tag(plan.motion, plan.measurement, plan.likelihood)
+        return step.episode(self.variant, tag)
 
     def _geometry(self, step: Any) -> Any:
         ss = self.state_space
@@ -410,7 +415,7 @@ class CompiledParticleFilter:
         geo = self._geometry(step)
         cfg = self._settings(step)
         ext = self._extractor(step)
-        episode = step.EPISODES[self.variant]
+        episode = self._episode(step)
         plan = self._plan
         step_time = np.zeros(n_steps)
         recovered = np.zeros(n_steps, dtype=bool)

@@ -611,19 +611,49 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
     return k, P, Q, lw, cand, uniform_lw, lw_off
 
 
-_passes = {
-    "serial": (False, "_serial"),
-    "parallel": (True, "_parallel"),
-}
-EPISODES: dict[str, Any] = {}
-for _name, (_par, _sfx) in _passes.items():
-    _reweigh = _variant(reweigh, _sfx, _par)
-    _resample = _variant(rs.resample_pass, _sfx, _par)
-    EPISODES[_name] = _variant(
-        _episode,
-        _sfx,
-        False,
-        PREDICT_WEIGH=_variant(predict_weigh, _sfx, _par),
-        FINISH=_variant(_finish, _sfx, False, REWEIGH=_reweigh, RESAMPLE=_resample),
-        GATHER=_variant(gather, _sfx, _par),
-    )
+_PASSES = {"serial": (False, "_serial"), "parallel": (True, "_parallel")}
+_SHARED: dict[str, tuple[Any, Any]] = {}
+_EPISODES: dict[tuple[str, str], Any] = {}
+
+
+def episode(variant: str, tag: str = "") -> Any:
+    """The episode dispatcher of ``variant`` (``"serial"`` or ``"parallel"``), compiled on
+    first use of each signature.
+
+    ``tag`` separates the specialisations of records defined outside :mod:`models.kernels`
+    (a user's kernels; see :func:`record_tag`) into dispatchers of their own: numba keeps one
+    cache index per function, and an index that names a user's record type cannot be read by
+    a process that cannot import that user's module.
+    """
+    key = (variant, tag)
+    if key not in _EPISODES:
+        par, sfx = _PASSES[variant]
+        if variant not in _SHARED:
+            _SHARED[variant] = (
+                _variant(
+                    _finish,
+                    sfx,
+                    False,
+                    REWEIGH=_variant(reweigh, sfx, par),
+                    RESAMPLE=_variant(rs.resample_pass, sfx, par),
+                ),
+                _variant(gather, sfx, par),
+            )
+        finish, gather_ = _SHARED[variant]
+        own = sfx + (f"_{tag}" if tag else "")
+        _EPISODES[key] = _variant(
+            _episode,
+            own,
+            False,
+            PREDICT_WEIGH=_variant(predict_weigh, own, par),
+            FINISH=finish,
+            GATHER=gather_,
+        )
+    return _EPISODES[key]
+
+
+def record_tag(*records: Any) -> str:
+    """``""`` for records of :mod:`models.kernels`, else a name made of the other records'
+    modules (the ``tag`` of :func:`episode`)."""
+    mods = sorted({type(r).__module__ for r in records} - {"models.kernels.records"})
+    return "_".join("".join(c if c.isalnum() else "_" for c in m) for m in mods)
