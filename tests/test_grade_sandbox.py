@@ -274,15 +274,15 @@ def test_results_record_the_sandbox_and_explicit_bwrap_needs_bubblewrap(tmp_path
 def test_more_particles_than_the_budget_is_over_budget(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The starter with 5,000 particles in a 500-particle test uses about 4x the reference's
-    CPU time: over a budget of 3x it loses the test; the 500-particle starter (about 1.5x)
-    keeps its score."""
+    """The starter with 10,000 particles in a 500-particle test uses about 8x the reference's
+    CPU time: over a budget of 3x (at least MIN_BUDGET_S, 0.5 s, which this short test's
+    budget is) it loses the test; the 500-particle starter (about 1x) keeps its score."""
     monkeypatch.setenv("PFCOMPARE_CACHE_DIR", str(tmp_path / "cache"))
-    big = tmp_path / "starter5000.py"
+    big = tmp_path / "starter10000.py"
     big.write_text(
-        STARTER.read_text().replace("num_particles=context.particles", "num_particles=5000")
+        STARTER.read_text().replace("num_particles=context.particles", "num_particles=10000")
     )
-    assert "5000" in big.read_text()
+    assert "10000" in big.read_text()
     rub = rubric(particles=500, cpu_budget=3, time_limit=60)
     ok = grade_submission(STARTER, rub).outcomes[0]
     over = grade_submission(big, rub).outcomes[0]
