@@ -4,6 +4,7 @@ the better-model presets turn on what they need, and bad values fail with one cl
 from __future__ import annotations
 
 import pytest
+from conftest import shared_data
 
 from estimators.compiled.filter import CompiledParticleFilter
 from estimators.kld import KLDSampling
@@ -31,7 +32,7 @@ def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
         assert isinstance(est, CompiledParticleFilter)
         pf = _pf(*overrides, "estimator.compiled=false")
         assert pf.regularisation is None and pf.tempering is None
-        assert pf.kld is None and pf.resetting is None
+        assert pf.kld is None and pf.resetting is None and pf.proposal is None
 
 
 def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
@@ -40,6 +41,7 @@ def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
     assert pf.proposal == LinearisedProposal()
     assert isinstance(pf.resetting, Resetting)
     assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
+    assert pf.resetting.average_drop == 3.0
     assert pf.tempering is None and pf.kld is None
     assert not pf.uses_compiled
 
@@ -97,3 +99,15 @@ def test_bad_values_are_one_clear_config_error(override: str, message: str) -> N
         wiring.validate_config(cfg)
     assert message in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_mrclam_preset_adapts_the_count_from_the_configured_particles() -> None:
+    """KLD-sampling between ``particles`` (the floor, whatever it is set to) and 10000."""
+    root = shared_data("MRCLAM_Dataset6")
+    for n in (1000, 2500):
+        base = ["experiment=mrclam", f"dataset.root={root}", "dataset.duration=5"]
+        cfg = compose([*base, "estimator=pf", f"particles={n}"])
+        pf = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+        assert isinstance(pf, ParticleFilter) and pf.kld is not None
+        assert (pf.kld.min_particles, pf.kld.max_particles) == (n, 10000)
+        assert pf.resetting is not None and pf.resetting.init_fraction == 1.0
