@@ -3,7 +3,8 @@
 Recommended imports::
 
     from estimators.base import Estimator, Prior, StepOutput
-    from estimators.particle_filter import ParticleFilter
+    from estimators.compiled import make_particle_filter   # compiled or numpy PF
+    from estimators.particle_filter import ParticleFilter   # the numpy PF
     from estimators.ekf import EKF
     from estimators.ukf import UKF
     from estimators import resampling, extraction, weights

@@ -99,3 +99,27 @@ def test_sincos_property(x: float) -> None:
     assert abs(s[0] - math.sin(x)) <= max(2 * np.spacing(abs(math.sin(x))), 1.2e-16)
     assert abs(c[0] - math.cos(x)) <= max(2 * np.spacing(abs(math.cos(x))), 1.2e-16)
     assert abs(s[0] ** 2 + c[0] ** 2 - 1.0) < 5e-16
+
+
+def test_vatan2_within_2_ulp_of_numpy() -> None:
+    from models.kernels.vmath import vatan2
+
+    @nb.njit(fastmath=_FM)
+    def many(y: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+        for i in range(y.shape[0]):
+            out[i] = vatan2(y[i], x[i])
+
+    rng = np.random.default_rng(5)
+    for scale in (1e-6, 1.0, 1e4):
+        y, x = rng.normal(size=(2, 100_000)) * scale
+        out = np.empty_like(y)
+        many(y, x, out)
+        ref = np.arctan2(y, x)
+        assert np.max(np.abs(out - ref) / np.spacing(np.abs(ref))) <= 2.0
+    # By hand: the axes, the diagonals, (0, 0) and a tiny angle.
+    y = np.array([0.0, 1.0, 0.0, -1.0, 1.0, -1.0, 0.0, 1e-300])
+    x = np.array([1.0, 0.0, -1.0, 0.0, 1.0, -1.0, 0.0, 1.0])
+    out = np.empty_like(y)
+    many(y, x, out)
+    want = [0.0, np.pi / 2, np.pi, -np.pi / 2, np.pi / 4, -3 * np.pi / 4, 0.0, 1e-300]
+    np.testing.assert_allclose(out, want, rtol=1e-15, atol=0.0)

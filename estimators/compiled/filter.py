@@ -40,8 +40,9 @@ from models.errors import EstimationError
 #: numba's OpenMP workers spin at barriers for 300,000 iterations by default; on cores shared
 #: with other work a descheduled spinning thread stalls every step. A short spin (10,000
 #: iterations) bridges the serial gap between a step's two parallel regions, then sleeps.
-#: Set before the first parallel call (numba reads it when its thread pool starts), unless
-#: OMP_WAIT_POLICY or GOMP_SPINCOUNT is set already.
+#: Set when the engine is first used, before numba loads its OpenMP layer (GNU OpenMP reads
+#: it then), unless OMP_WAIT_POLICY or GOMP_SPINCOUNT is set already; a process that starts
+#: numba's threads earlier (``numba.get_num_threads()``) keeps the long default.
 GOMP_SPINCOUNT = "10000"
 
 
@@ -155,13 +156,12 @@ class CompiledParticleFilter:
         return "parallel" if self.num_particles >= step.PARALLEL_MIN else "serial"
 
     def _engine(self) -> Any:
+        _tune_openmp()  # before numba loads its OpenMP layer (at the first parallel call)
         from estimators.compiled import dispatch, step
 
         missing = dispatch.check_registered(self._plan.motion, self._plan.measurement)
         if missing is not None:
             raise EstimationError(f"compiled=true: no compiled kernel for the {missing}")
-        if self.variant == "parallel":
-            _tune_openmp()
         return step
 
     def _signature(self) -> tuple[Any, ...]:

@@ -216,16 +216,18 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
         xa = P[a, lo:hi]
         ra = r[a]
         o = ref[a]
+        q = 0.0
         if geo.is_angle[a]:
             for j in range(m):
                 t = xa[j] - o
-                ra[j] = t - TWO_PI * np.floor((t + PI) * INV_TWO_PI)
+                t = t - TWO_PI * np.floor((t + PI) * INV_TWO_PI)
+                ra[j] = t
+                q += e[j] * t
         else:
             for j in range(m):
-                ra[j] = xa[j] - o
-        q = 0.0
-        for j in range(m):
-            q += e[j] * ra[j]
+                t = xa[j] - o
+                ra[j] = t
+                q += e[j] * t
         sums[c, COL_FIRST + a] = q
     for k in range(geo.angles.shape[0]):
         a = geo.angles[k]
@@ -245,14 +247,18 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
                 csum += e[j] * cs
         sums[c, geo.col_trig + 2 * k] = ssum
         sums[c, geo.col_trig + 2 * k + 1] = csum
+    # Second moments: e r_a once per a, then one multiply-add per element and pair.
     col = geo.col_second
+    er = np.empty(m)
     for a in range(d):
         ra = r[a]
+        for j in range(m):
+            er[j] = e[j] * ra[j]
         for b in range(a, d):
             rb = r[b]
             q = 0.0
             for j in range(m):
-                q += e[j] * ra[j] * rb[j]
+                q += er[j] * rb[j]
             sums[c, col] = q
             col += 1
     sums[c, COL_MAX] = cm

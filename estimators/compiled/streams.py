@@ -95,7 +95,7 @@ def _u01(r):
     return np.float64(r >> _U11) * TWO_M53
 
 
-@kernel
+@nb.njit(inline="always", cache=True)
 def next_uniform(st):
     """One double in ``[0, 1)`` from the stream ``st`` (a ``(4,)`` uint64 view)."""
     s0, s1, s2, s3, r = _xo(st[0], st[1], st[2], st[3])

@@ -16,6 +16,7 @@ import math
 
 from models.kernels.common import kernel, wrap_floor
 from models.kernels.robust import mix_chunk
+from models.kernels.vmath import vatan2
 
 
 @kernel
@@ -35,7 +36,7 @@ def range_bearing_d2(rec, row, P, lo, m, out):
         dx = lx - px[j]
         dy = ly - py[j]
         er = (r - math.sqrt(dx * dx + dy * dy)) * isr
-        eb = wrap_floor(b - math.atan2(dy, dx) + pt[j]) * isb
+        eb = wrap_floor(b - vatan2(dy, dx) + pt[j]) * isb
         out[j] = er * er + eb * eb
 
 

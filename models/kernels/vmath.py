@@ -1,4 +1,4 @@
-"""Branch-free ``exp`` and ``sincos`` that LLVM can vectorise inside numba loops.
+"""Branch-free ``exp``, ``sincos`` and ``atan2`` that LLVM can vectorise inside numba loops.
 
 Recommended import: ``from models.kernels import vmath`` (used by the compiled kernels).
 
@@ -12,14 +12,16 @@ with selects instead of branches and a bit cast for ``2**k``, so a loop built fr
 Accuracy (tested against numpy in ``tests/test_vmath.py``): ``vexp`` within 2 ulp of
 ``numpy.exp`` on ``[-708, 709]``, exactly 0 below -708.39 (``numpy.exp`` returns subnormals
 there, below 1e-307) and for ``-inf``; ``vsincos`` within 2 ulp on ``|x| <= 1e5`` (the
-kernels only pass wrapped angles, ``|x| <= pi``).
+kernels only pass wrapped angles, ``|x| <= pi``); ``vatan2`` within 2 ulp of
+``numpy.arctan2`` for finite arguments.
 
 numba's on-disk cache of a kernel does not notice edits to the functions it calls from another
-file: after changing this module, delete ``models/kernels/__pycache__/*.nb[ic]``.
+file: after changing this module, run ``python -m estimators.compiled.cache --clear``.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba as nb
@@ -157,3 +159,52 @@ def vsincos(x):
     sv = -sv if (qi & _I2) != 0 else sv
     cv = -cv if ((qi + _I1) & _I2) != 0 else cv
     return sv, cv
+
+
+# fdlibm's atan: atan(0.5), atan(1) split into high and low parts, and the minimax
+# coefficients of atan(x) = x - x (s1 + s2) on |x| < 7/16.
+_ATAN_HALF_HI = 4.63647609000806093515e-01
+_ATAN_HALF_LO = 2.26987774529616870924e-17
+_ATAN_ONE_HI = 7.85398163397448278999e-01
+_ATAN_ONE_LO = 3.06161699786838301793e-17
+_PIO2_HI = 1.57079632679489655800e00
+_PIO2_LO = 6.12323399573676603587e-17
+_PI_HI = 3.14159265358979311600e00
+_PI_LO = 1.22464679914735317720e-16
+_AT0 = 3.33333333333329318027e-01
+_AT1 = -1.99999999998764832476e-01
+_AT2 = 1.42857142725034663711e-01
+_AT3 = -1.11111104054623557880e-01
+_AT4 = 9.09088713343650656196e-02
+_AT5 = -7.69187620504482999495e-02
+_AT6 = 6.66107313738753120669e-02
+_AT7 = -5.83357013379057348645e-02
+_AT8 = 4.97687799461593236017e-02
+_AT9 = -3.65315727442169155270e-02
+_AT10 = 1.62858201153657823623e-02
+
+
+@nb.njit(cache=True, fastmath=_FLAGS, error_model="numpy")
+def vatan2(y, x):
+    """``atan2(y, x)`` for finite float64 ``y``, ``x`` (0 for ``(0, 0)``): fdlibm's ``atan``
+    on ``t = min(|x|, |y|) / max(|x|, |y|)`` in ``[0, 1]`` (reduced about 1/2 and 1), then the
+    octant, with selects instead of branches."""
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    num = ax if swap else ay
+    den = ay if swap else ax
+    t = num / den if den > 0.0 else 0.0
+    id0 = t >= 0.4375
+    id1 = t >= 0.6875
+    xr = (t - 1.0) / (t + 1.0) if id1 else ((2.0 * t - 1.0) / (2.0 + t) if id0 else t)
+    hi = _ATAN_ONE_HI if id1 else _ATAN_HALF_HI
+    lo = _ATAN_ONE_LO if id1 else _ATAN_HALF_LO
+    z = xr * xr
+    w = z * z
+    s1 = z * (_AT0 + w * (_AT2 + w * (_AT4 + w * (_AT6 + w * (_AT8 + w * _AT10)))))
+    s2 = w * (_AT1 + w * (_AT3 + w * (_AT5 + w * (_AT7 + w * _AT9))))
+    a = (hi - ((xr * (s1 + s2) - lo) - xr)) if id0 else (xr - xr * (s1 + s2))
+    a = (_PIO2_HI - a) + _PIO2_LO if swap else a
+    a = (_PI_HI - a) + _PI_LO if x < 0.0 else a
+    return math.copysign(a, y)
