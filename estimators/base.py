@@ -202,3 +202,14 @@ class EpisodeRunner(Protocol):
     ) -> EpisodeArrays | None:
         """All steps in as few calls as possible (see the class docstring)."""
         ...
+
+
+def check_particle_settings(num_particles: int, resample_threshold: float | None) -> None:
+    """The particle count and resampling threshold a particle filter takes, checked (one-line
+    :class:`~models.errors.EstimationError`); shared by the numpy and the compiled filter."""
+    if num_particles < 1:
+        raise EstimationError(f"particles must be >= 1, got {num_particles}")
+    if resample_threshold is not None and not 0 < resample_threshold <= 1:
+        raise EstimationError(
+            f"resample_threshold must be in (0, 1] or null, got {resample_threshold}"
+        )

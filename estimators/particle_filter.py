@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.base import FloatArray, Prior, Snapshot, StepOutput
+from estimators.base import FloatArray, Prior, Snapshot, StepOutput, check_particle_settings
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
 from estimators.proposal import LinearisedProposal
@@ -114,12 +114,7 @@ class ParticleFilter:
     _last_rows: FloatArray = field(init=False, repr=False, default_factory=lambda: np.zeros((0, 2)))
 
     def __post_init__(self) -> None:
-        if self.num_particles < 1:
-            raise EstimationError(f"particles must be >= 1, got {self.num_particles}")
-        if self.resample_threshold is not None and not 0 < self.resample_threshold <= 1:
-            raise EstimationError(
-                f"resample_threshold must be in (0, 1] or null, got {self.resample_threshold}"
-            )
+        check_particle_settings(self.num_particles, self.resample_threshold)
         if self.compiled is not False:
             raise EstimationError(
                 "ParticleFilter is the numpy path; estimators.compiled.make_particle_filter"

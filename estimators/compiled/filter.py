@@ -23,7 +23,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from estimators import extraction
-from estimators.base import EpisodeArrays, FloatArray, Prior, Snapshot, StepOutput
+from estimators.base import (
+    EpisodeArrays,
+    FloatArray,
+    Prior,
+    Snapshot,
+    StepOutput,
+    check_particle_settings,
+)
 from estimators.extraction import Extractor, max_weight
 from estimators.recovery import Recovery
 from estimators.resampling import Resampler, multinomial
@@ -129,12 +136,7 @@ class CompiledParticleFilter:
     _last_rows: FloatArray = field(init=False, repr=False, default_factory=lambda: np.zeros((0, 2)))
 
     def __post_init__(self) -> None:
-        if self.num_particles < 1:
-            raise EstimationError(f"particles must be >= 1, got {self.num_particles}")
-        if self.resample_threshold is not None and not 0 < self.resample_threshold <= 1:
-            raise EstimationError(
-                f"resample_threshold must be in (0, 1] or null, got {self.resample_threshold}"
-            )
+        check_particle_settings(self.num_particles, self.resample_threshold)
         self._plan = _plan(self.motion, self.measurement, self.resampler, self.extractor)
 
     # -- which kernels, and compiling them ------------------------------------------------------
