@@ -78,15 +78,20 @@ class RunSettings:
     output: OutputSettings = field(default_factory=OutputSettings)
 
     def __post_init__(self) -> None:
-        if self.particles is not None and not 1 <= self.particles <= MAX_PARTICLES:
-            raise ConfigError(
-                f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {self.particles!r}"
-            )
-        if self.seed < 0:
+        if self.particles is not None:
+            check_particles(self.particles)
+        if not _integer(self.seed) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
         f = self.resample_threshold
-        if f is not None and not 0 < f <= 1:
+        if f is not None and (isinstance(f, bool) or not _number(f) or not 0 < f <= 1):
             raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {f!r}")
+
+
+def check_particles(value: Any) -> int:
+    """The particle count of a particle estimator: an integer in [1, :data:`MAX_PARTICLES`]."""
+    if not _integer(value) or not 1 <= value <= MAX_PARTICLES:
+        raise ConfigError(f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {value!r}")
+    return int(value)
 
 
 #: The top-level keys :class:`RunSettings` types (the others are parts or app-specific).
@@ -109,13 +114,6 @@ def run_settings(cfg: Mapping[str, Any]) -> RunSettings:
     A key missing from ``cfg`` takes the schema's default.
     """
     top = {k: cfg[k] for k in ("particles", "seed", "resample_threshold") if k in cfg}
-    for key in ("particles", "seed"):
-        if key in top and not _integer(top[key]) and not (key == "particles" and top[key] is None):
-            what = f"in [1, {MAX_PARTICLES:,}]" if key == "particles" else ">= 0"
-            raise ConfigError(f"{key} must be an integer {what}, got {top[key]!r}")
-    threshold = top.get("resample_threshold")
-    if threshold is not None and (isinstance(threshold, bool) or not _number(threshold)):
-        raise ConfigError(f"resample_threshold must be in (0, 1] or null, got {threshold!r}")
     evaluation = EvaluationSettings(
         **_section(EvaluationSettings, cfg.get("evaluation"), "evaluation")
     )

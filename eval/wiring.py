@@ -33,6 +33,7 @@ from estimators.tempering import Tempering
 from eval import builtin, parts
 from eval.parts import ConfigError
 from eval.settings import MAX_PARTICLES as MAX_PARTICLES  # the largest particle count
+from eval.settings import check_particles, run_settings
 from models.base import MeasurementModel, MotionModel
 from models.errors import EstimationError
 from models.motion import seed_mean_speed
@@ -302,7 +303,7 @@ def build_estimator(cfg: Mapping[str, Any], episode: Episode) -> Estimator:
         cfg.get("likelihood"), build_measurement(cfg["measurement"], episode, motion)
     )
     wants_particles = uses_particles(cfg["estimator"])
-    particles = _check_particles(cfg.get("particles")) if wants_particles else None
+    particles = check_particles(cfg.get("particles")) if wants_particles else None
     if particles is not None:
         every = int((cfg.get("output") or {}).get("snapshot_every", 50))
         n_snapshots = episode.n_steps // every + 2 if every > 0 else 0
@@ -461,24 +462,10 @@ def validate_config(cfg: Mapping[str, Any]) -> None:
     for group in ("resampler", "extractor"):
         if group in cfg:
             parts.function(group, cfg[group])
-    from eval.settings import run_settings
-
     if "seed" not in cfg:
         raise ConfigError("seed must be an integer >= 0, got None")
     run_settings(cfg)  # particles, seed, resample_threshold, evaluation, output
     if uses_particles(cfg["estimator"]):
-        particles = _check_particles(cfg.get("particles"))
+        particles = check_particles(cfg.get("particles"))
         build_pf_techniques(cfg.get("pf"), particles)
         check_particle_memory(particles, 3)  # the smallest state
-
-
-def _check_particles(particles: Any) -> int:
-    if (
-        not isinstance(particles, int)
-        or isinstance(particles, bool)
-        or not 1 <= particles <= MAX_PARTICLES
-    ):
-        raise ConfigError(
-            f"particles must be an integer in [1, {MAX_PARTICLES:,}], got {particles!r}"
-        )
-    return particles
