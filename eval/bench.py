@@ -36,8 +36,8 @@ Then the presets' models (``--presets``, the ``scenario`` column of the CSV): th
 ``experiment=speed_lidar``, of ``experiment=lab3_ekf`` (with ``measurement.sigma=0.1``) and of
 ``experiment=mrclam dataset.robot=1``, each built from the composed config, compiled and numpy
 path interleaved in the same run, with the CPU time of each run beside its wall time. The
-presets' PF robustness techniques (``pf`` block) are turned off here: they have no kernels,
-and the rows measure the models.
+presets' PF robustness techniques (``pf`` block) are turned off here, so the rows measure the
+models (``python -m eval.bench_techniques`` times the techniques on the compiled path).
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ CSV_COLUMNS = (
 )
 
 #: The presets whose PF the benchmark times (``--presets``): their overrides of
-#: ``python -m eval``, with the ``pf`` block's techniques off (they have no kernels).
+#: ``python -m eval``, with the ``pf`` block's techniques off (the rows measure the models).
 TECHNIQUES_OFF = (
     "pf.regularisation.enabled=false",
     "pf.proposal.enabled=false",

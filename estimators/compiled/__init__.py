@@ -14,9 +14,10 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   ``candidates`` (``subtractive_exact`` runs on the numpy path);
 * the recovery's re-spread of a degenerate update runs in Python between compiled calls; its
   augmented-MCL injection is tracked by the kernel, which returns at each step that injects;
-* the robustness techniques of the ``pf`` block (regularisation, tempering, KLD-sampling,
-  resetting, the linearised proposal) have no kernels: a filter that uses any of them runs on
-  the numpy path.
+* of the robustness techniques of the ``pf`` block, regularisation (without ``shrink``) runs
+  in the kernel (:mod:`~estimators.compiled.techniques`, :func:`compiled_technique`); the
+  others (tempering, KLD-sampling, resetting, the linearised proposal) have no kernels, and a
+  filter that uses one of them runs on the numpy path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
 one-line error naming the part without a kernel), ``False`` is numpy. The two paths draw
@@ -113,6 +114,14 @@ def compiled_support(
     return None
 
 
+def compiled_technique(name: str, value: Any) -> bool:
+    """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
+    compiled engine: regularisation without ``shrink``."""
+    if name == "regularisation":
+        return isinstance(value, Regularisation) and not value.shrink
+    return False
+
+
 def make_particle_filter(
     *,
     motion: MotionModel,
@@ -161,15 +170,17 @@ def make_particle_filter(
     on = [
         name
         for name, value in techniques.items()
-        if value is not None and not (name == "resetting" and inert_reset)
+        if value is not None
+        and not (name == "resetting" and inert_reset)
+        and not compiled_technique(name, value)
     ]
     reason = None
     if compiled is not False:
         reason = compiled_support(motion, measurement, resampler, extractor, recovery)
         if reason is None and on:
-            reason = f"pf.{', pf.'.join(on)} (the PF's robustness techniques run on numpy)"
+            reason = f"pf.{', pf.'.join(on)} (these robustness techniques run on numpy)"
     if compiled is not False and reason is None:
-        return CompiledParticleFilter(**common)
+        return CompiledParticleFilter(**common, regularisation=regularisation)
     if compiled is True:
         raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
     return ParticleFilter(**common, **techniques)
@@ -181,5 +192,6 @@ __all__ = [
     "CompiledParticleFilter",
     "compiled_extractor",
     "compiled_support",
+    "compiled_technique",
     "make_particle_filter",
 ]

@@ -33,6 +33,7 @@ from estimators.base import (
 )
 from estimators.extraction import Extractor, max_weight
 from estimators.recovery import Recovery
+from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
 from estimators.weights import normalize
 from models.base import (
@@ -120,7 +121,9 @@ class CompiledParticleFilter:
     Parameters are that class's (the parts must have kernels; see
     :func:`estimators.compiled.make_particle_filter`). ``recovery`` re-spreads a degenerate
     update in Python between compiled calls; its augmented-MCL averages are tracked by the
-    kernel, which returns after each step that injects random particles.
+    kernel, which returns after each step that injects random particles. ``regularisation``
+    (without ``shrink``) roughens the survivors of each resampling in the kernel
+    (:mod:`estimators.compiled.techniques`).
     """
 
     motion: MotionModel
@@ -130,6 +133,7 @@ class CompiledParticleFilter:
     extractor: Extractor = max_weight
     resample_threshold: float | None = None
     recovery: Recovery | None = None
+    regularisation: Regularisation | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -138,6 +142,13 @@ class CompiledParticleFilter:
     def __post_init__(self) -> None:
         check_particle_settings(self.num_particles, self.resample_threshold)
         self._plan = _plan(self.motion, self.measurement, self.resampler, self.extractor)
+        reg = self.regularisation
+        if reg is not None:
+            if reg.shrink:
+                raise EstimationError(
+                    "compiled=true: no compiled kernel for pf.regularisation.shrink"
+                )
+            reg.inflate(np.eye(self.state_space.dim), 1, self.state_space)  # checks dims
 
     # -- which kernels, and compiling them ------------------------------------------------------
 
@@ -233,6 +244,10 @@ class CompiledParticleFilter:
         uniforms, normals = dispatch.draws_per_particle(plan.motion)
         rec = self.recovery
         inject = rec is not None and rec.inject
+        reg = self.regularisation
+        d = self.state_space.dim
+        dims = list(range(d)) if reg is None or reg.dims is None else list(reg.dims)
+        reg_h = 0.0 if reg is None else reg.bandwidth(self.num_particles, len(dims))
         return step.Settings(
             resampler=resample.RESAMPLER_CODES[plan.resampler],
             threshold=0.0 if self.resample_threshold is None else float(self.resample_threshold),
@@ -243,6 +258,8 @@ class CompiledParticleFilter:
             alpha_slow=float(rec.alpha_slow) if rec is not None else 0.0,
             alpha_fast=float(rec.alpha_fast) if rec is not None else 0.0,
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
+            reg_h=float(reg_h),
+            reg_dims=np.array(dims, dtype=np.int64),
         )
 
     # -- the belief -----------------------------------------------------------------------------

@@ -52,6 +52,7 @@ from estimators.compiled import resample as rs
 from estimators.compiled import subtractive
 from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
+from estimators.compiled.techniques import jitter_chunk, regularise_resampled
 from models.kernels.common import INV_TWO_PI, PI, TWO_PI
 from models.kernels.table import STEP_VALUES
 from models.kernels.vmath import KERNEL_FASTMATH, vexp, vsincos
@@ -148,6 +149,8 @@ class Settings(NamedTuple):
     alpha_slow: float
     alpha_fast: float
     min_drop: float  #: nats
+    reg_h: float  #: regularisation's bandwidth h (0: off; estimators.compiled.techniques)
+    reg_dims: np.ndarray  #: (k,) int64 state dimensions the kernel jitters
 
 
 class Inputs(NamedTuple):
@@ -270,9 +273,10 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
 
 def predict_weigh(
     mrec, qrec, lrec, geo, sv, rows, P, S, anc, gather, lw, uniform_lw, lw_off, cand, lc, ref,
-    streams, sums, argmax, nu, nz,
+    streams, sums, argmax, nu, nz, jitter, dims, root,
 ):  # fmt: skip
-    """Pass 1: draws, motion (from ``S[:, anc]`` when ``gather``, else ``P`` in place), prior
+    """Pass 1: draws, motion (from ``S[:, anc]`` when ``gather``, else ``P`` in place; the
+    gathered survivors first moved by regularisation's kernel ``root`` when ``jitter``), prior
     log-weights, the rows' log-likelihood, the chunk sums."""
     n = P.shape[1]
     rows_n = P.shape[0]
@@ -285,7 +289,6 @@ def predict_weigh(
         m = hi - lo
         U = np.empty((nu, m))
         Z = np.empty((nz, m))
-        draw_chunk(streams[c], m, U, Z)
         if gather:
             G = np.empty((rows_n, m))
             ac = anc[lo:hi]
@@ -294,8 +297,12 @@ def predict_weigh(
                 g = G[r]
                 for j in range(m):
                     g[j] = src[ac[j]]
+            if jitter:
+                jitter_chunk(G, 0, m, geo, dims, root, streams[c])
+            draw_chunk(streams[c], m, U, Z)
             motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
         else:
+            draw_chunk(streams[c], m, U, Z)
             motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]
@@ -336,8 +343,10 @@ def reweigh(P, geo, lw, uniform_lw, lw_off, cand, lc, ref, sums, argmax):
         weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c)
 
 
-def gather(P, Q, anc):
-    """``Q[:, j] = P[:, anc[j]]`` (the resampled particles, for the caller to see)."""
+def gather(P, Q, anc, geo, jitter, dims, root, streams):
+    """``Q[:, j] = P[:, anc[j]]`` (the resampled particles, for the caller to see), moved by
+    regularisation's kernel ``root`` when ``jitter`` (the draws :func:`predict_weigh` would
+    make, so a run does not depend on where a compiled call ends)."""
     n = P.shape[1]
     rows_n = P.shape[0]
     chunks = (n + CHUNK - 1) // CHUNK
@@ -350,6 +359,8 @@ def gather(P, Q, anc):
             dst = Q[r, lo:hi]
             for j in range(hi - lo):
                 dst[j] = src[a[j]]
+        if jitter:
+            jitter_chunk(Q, lo, hi - lo, geo, dims, root, streams[c])
 
 
 def _variant(fn: Any, suffix: str, parallel: bool, **bind: Any) -> Any:
@@ -376,6 +387,8 @@ class Scratch(NamedTuple):
     fac: np.ndarray  #: (chunks,) each chunk's scale factor
     tot: np.ndarray  #: (width,) the combined sums
     sv: np.ndarray  #: (STEP_VALUES,) the motion kernel's per-step values
+    root: np.ndarray  #: (d, d) regularisation's kernel root h D (its leading k x k block)
+    rooted: np.ndarray  #: (1,) int64: 1 while resampled survivors wait for their jitter
     er: np.ndarray  #: (d,) E[r]
     dl: np.ndarray  #: (d,) mean - ref (wrapped for angles)
     mean: np.ndarray  #: (d,) the weighted mean
@@ -395,6 +408,8 @@ def scratch(n: int, geo: Geometry) -> Scratch:
         fac=np.empty(chunks),
         tot=np.empty(geo.width),
         sv=np.zeros(STEP_VALUES),
+        root=np.zeros((geo.d, geo.d)),
+        rooted=np.zeros(1, dtype=np.int64),
         er=np.empty(geo.d),
         dl=np.empty(geo.d),
         mean=np.empty(geo.d),
@@ -554,6 +569,8 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
             uniform_lw = True
             lw_off = 0.0
             flags |= FLAG_RESAMPLED
+            if cfg.reg_h > 0.0:
+                regularise_resampled(out.covs[k], cfg.reg_dims, cfg.reg_h, w.root, w.rooted)
         if cfg.inject:
             # Augmented MCL (estimators.recovery.Recovery.after_update): the averages of the
             # update's log-likelihood; the caller injects after a resampling while the
@@ -597,7 +614,9 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         PREDICT_WEIGH(
             mrec, qrec, lrec, geo, w.sv, rows, P, S, w.anc, pending, lw, uniform_lw, lw_off,
             cand, w.lc, buf.ref, buf.streams, w.sums, w.argmax, cfg.uniforms, cfg.normals,
+            pending and w.rooted[0] != 0, cfg.reg_dims, w.root,
         )  # fmt: skip
+        w.rooted[0] = 0
         flags, uniform_lw, lw_off = FINISH(
             geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
             uniform_lw, lw_off,
@@ -612,7 +631,8 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         if flags & FLAG_INJECT:
             break
     if pending:  # the caller sees the resampled particles
-        GATHER(P, Q, w.anc)
+        GATHER(P, Q, w.anc, geo, w.rooted[0] != 0, cfg.reg_dims, w.root, buf.streams)
+        w.rooted[0] = 0
         P, Q = Q, P
     return k, P, Q, lw, cand, uniform_lw, lw_off
 
