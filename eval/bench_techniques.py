@@ -15,7 +15,8 @@ such a row says so (``path numpy``) and its ratio compares numpy with compiled.
 Examples::
 
     python -m eval.bench_techniques --presets lab3 --techniques regularisation
-    python -m eval.bench_techniques --presets mrclam --techniques kld,resetting --start unknown
+    python -m eval.bench_techniques --presets speed_lidar --techniques resetting \
+        --start unknown --set pf.resetting.reset=false
 
 Exit codes: 0 done, 2 bad arguments.
 """
@@ -45,14 +46,16 @@ OFF: dict[str, tuple[str, ...]] = {
 }
 
 
-def compose(preset: str, techniques: tuple[str, ...], start: str | None) -> dict[str, Any]:
-    """The preset's config with every technique off except ``techniques``."""
+def compose(
+    preset: str, techniques: tuple[str, ...], start: str | None, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """The preset's config with every technique off except ``techniques``, then ``extra``."""
     from eval.robustness import compose as hydra_compose
 
     keep = {o for t in techniques for o in OFF[t]}
-    extra = [f"start={start}"] if start else []
+    begin = [f"start={start}"] if start else []
     return hydra_compose(
-        [*PRESETS[preset], *[o for o in TECHNIQUES_OFF if o not in keep], *extra,
+        [*PRESETS[preset], *[o for o in TECHNIQUES_OFF if o not in keep], *begin, *extra,
          "output.plots=false"]
     )  # fmt: skip
 
@@ -93,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=5, help="timed runs of each (5)")
     p.add_argument("--steps", type=int, default=0, help="first steps only (0: all)")
     p.add_argument("--start", choices=["known", "unknown"], default=None)
+    p.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="overrides of the run with the techniques (e.g. pf.resetting.reset=false)",
+    )
     try:
         args = p.parse_args(argv)
         presets = tuple(s for s in args.presets.split(",") if s)
@@ -110,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     print("preset       N        without_s   with_s    ratio  path      mean_N")
     for preset in presets:
         off = compose(preset, (), args.start)
-        on = compose(preset, techniques, args.start)
+        on = compose(preset, techniques, args.start, tuple(args.set))
         episode = wiring.build_dataset(dict(off["dataset"]))
         steps = args.steps or episode.n_steps
         for n in sizes:

@@ -17,6 +17,7 @@ from estimators.compiled import step as engine
 from estimators.compiled import streams as rs
 from estimators.compiled.filter import CompiledParticleFilter
 from estimators.regularisation import Regularisation
+from estimators.resetting import Resetting
 from estimators.run import FilterResult
 from eval.runner import make_rng
 from models.errors import EstimationError
@@ -172,3 +173,91 @@ def test_factory_compiles_regularisation_but_not_its_shrinkage() -> None:
         make_pf(100, True, **shrink)
     with pytest.raises(EstimationError, match="outside"):
         make_pf(100, True, regularisation=Regularisation(dims=(5,)))
+
+
+# -- resetting: the initialisation from the first measurement ---------------------------------
+
+
+def both_draws(pc: Any, pn: Any, scheme: str) -> None:
+    """The compiled step's draws to the numpy filter, and the same draws to the compiled
+    filter's own generator (which the step on the numpy path's code uses)."""
+    jitter_draws(pc, pn, scheme)
+    from estimators.compiled import dispatch
+
+    nu, nz = dispatch.draws_per_particle(pc._plan.motion)
+    pc._rng = JitterStreamRng(pc._state.streams.copy(), pc.num_particles, scheme, nu, nz)
+
+
+@pytest.mark.parametrize("reg", [None, Regularisation(scale=0.8)])
+def test_initialisation_identical_to_numpy_with_the_same_draws(
+    reg: Regularisation | None, short_episode: Episode, monkeypatch: Any
+) -> None:
+    """Unknown start, every particle drawn from the first reading (a step run on the numpy
+    path's code), then compiled steps: every output and the particles agree with the numpy
+    path's fed the same draws. The first step has no reading, so the initialisation happens
+    at the second."""
+    kw = {"resampler": resampling.systematic, "extractor": ex.mean, "regularisation": reg}
+    # One Resetting each: it holds the pending initialisation.
+    pc = make_pf(3000, True, resetting=Resetting(init_fraction=1.0), start="unknown", **kw)
+    pn = make_pf(3000, False, resetting=Resetting(init_fraction=1.0), **kw)
+    assert isinstance(pc, CompiledParticleFilter) and isinstance(pn, ParticleFilter)
+    steps = steps_of(short_episode, 6)
+    steps[0] = (steps[0][0], steps[0][1], steps[0][2][:0])
+    monkeypatch.setattr("tests.test_compiled.same_draws", both_draws)
+    compare_pair(pc, pn, steps, "systematic", BOX_PRIOR)
+    assert pc.resetting is not None and not pc.resetting._pending_init
+
+
+def test_initialisation_finds_the_robot_from_an_unknown_start(short_episode: Episode) -> None:
+    """A 1 cm pylon likelihood, 1000 particles spread over a 12 m box: without the
+    initialisation the first update puts the weight on the particles that happen to be
+    nearest the reading's position (a few tenths of a metre off); with it every particle is
+    drawn from the reading. Position error at the first reading on the compiled path, seeds
+    0-7: measured mean 0.048 m (max 0.075) with it, 0.176 m without."""
+    ep = short_episode
+    assert ep.truth is not None
+
+    def error(init: bool, seed: int) -> float:
+        pf = make_pf(
+            1000,
+            True,
+            sigma=0.01,
+            extractor=ex.mean,
+            resetting=Resetting(init_fraction=1.0) if init else None,
+            start="unknown",
+        )
+        assert isinstance(pf, CompiledParticleFilter)
+        fr = run_filter(
+            pf,
+            t=ep.t[:3],
+            dt=ep.dt[:3],
+            controls=ep.controls[:3],
+            measurements=ep.measurements[:3],
+            prior=BOX_PRIOR,
+            rng=make_rng(seed),
+            snapshot_every=0,
+        )
+        return float(np.hypot(*(fr.means[1, :2] - np.asarray(ep.truth)[1, :2])))
+
+    with_init = np.array([error(True, s) for s in range(8)])
+    without = np.array([error(False, s) for s in range(8)])
+    assert with_init.mean() < 0.08 and with_init.max() < 0.1, with_init
+    assert without.mean() > 2 * with_init.mean(), (with_init, without)
+
+
+def test_initialising_run_is_reproducible_and_split_independent(short_episode: Episode) -> None:
+    kw = {"resetting": Resetting(init_fraction=1.0), "start": "unknown", "extractor": ex.mean}
+    a = run(short_episode, 700, 3, whole=True, **kw)
+    b = run(short_episode, 700, 3, whole=False, **kw)
+    c = run(short_episode, 700, 3, whole=True, **kw)
+    assert_same(a, b)
+    assert_same(a, c)
+
+
+def test_factory_compiles_the_initialisation_but_not_the_resets() -> None:
+    init = {"resetting": Resetting(init_fraction=1.0), "start": "unknown"}
+    assert isinstance(make_pf(100, "auto", **init), CompiledParticleFilter)
+    resets = {"resetting": Resetting(reset=True), "start": "unknown"}
+    assert isinstance(make_pf(100, "auto", **resets), ParticleFilter)
+    with pytest.raises(EstimationError, match=r"pf\.resetting\.reset"):
+        make_pf(100, True, **resets)

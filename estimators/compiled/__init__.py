@@ -14,10 +14,13 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   ``candidates`` (``subtractive_exact`` runs on the numpy path);
 * the recovery's re-spread of a degenerate update runs in Python between compiled calls; its
   augmented-MCL injection is tracked by the kernel, which returns at each step that injects;
-* of the robustness techniques of the ``pf`` block, regularisation (without ``shrink``) runs
-  in the kernel (:mod:`~estimators.compiled.techniques`, :func:`compiled_technique`); the
-  others (tempering, KLD-sampling, resetting, the linearised proposal) have no kernels, and a
-  filter that uses one of them runs on the numpy path.
+* of the robustness techniques of the ``pf`` block (:func:`compiled_technique`),
+  regularisation (without ``shrink``) runs in the kernel
+  (:mod:`~estimators.compiled.techniques`), and resetting's initialisation from the first
+  measurement after an unknown start runs that one step on the numpy path's code between
+  compiled calls; resetting's per-update resets (``reset``), tempering, KLD-sampling and the
+  linearised proposal have no kernels, and a filter that uses one of them runs on the numpy
+  path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
 one-line error naming the part without a kernel), ``False`` is numpy. The two paths draw
@@ -116,9 +119,12 @@ def compiled_support(
 
 def compiled_technique(name: str, value: Any) -> bool:
     """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
-    compiled engine: regularisation without ``shrink``."""
+    compiled engine: regularisation without ``shrink``; resetting's initialisation from the
+    first measurement (without per-update resets)."""
     if name == "regularisation":
         return isinstance(value, Regularisation) and not value.shrink
+    if name == "resetting":
+        return isinstance(value, Resetting) and not value.reset
     return False
 
 
@@ -167,8 +173,9 @@ def make_particle_filter(
     inert_reset = resetting is not None and (
         not resetting.active or (start == "known" and not resetting.reset)
     )
+    detail = {"resetting": ".reset", "regularisation": ".shrink"}
     on = [
-        name
+        name + detail.get(name, "")
         for name, value in techniques.items()
         if value is not None
         and not (name == "resetting" and inert_reset)
@@ -180,7 +187,11 @@ def make_particle_filter(
         if reason is None and on:
             reason = f"pf.{', pf.'.join(on)} (these robustness techniques run on numpy)"
     if compiled is not False and reason is None:
-        return CompiledParticleFilter(**common, regularisation=regularisation)
+        return CompiledParticleFilter(
+            **common,
+            regularisation=regularisation,
+            resetting=None if inert_reset else resetting,
+        )
     if compiled is True:
         raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
     return ParticleFilter(**common, **techniques)

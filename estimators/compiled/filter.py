@@ -35,6 +35,7 @@ from estimators.extraction import Extractor, max_weight
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
+from estimators.resetting import Resetting, can_invert
 from estimators.weights import normalize
 from models.base import (
     CompilableMeasurement,
@@ -123,7 +124,10 @@ class CompiledParticleFilter:
     update in Python between compiled calls; its augmented-MCL averages are tracked by the
     kernel, which returns after each step that injects random particles. ``regularisation``
     (without ``shrink``) roughens the survivors of each resampling in the kernel
-    (:mod:`estimators.compiled.techniques`).
+    (:mod:`estimators.compiled.techniques`). ``resetting``'s initialisation from the first
+    measurement after an unknown start runs that one step on the numpy path's code
+    (:meth:`_numpy_step`) between compiled calls; its per-update resets (``reset=True``)
+    have no kernel.
     """
 
     motion: MotionModel
@@ -134,6 +138,7 @@ class CompiledParticleFilter:
     resample_threshold: float | None = None
     recovery: Recovery | None = None
     regularisation: Regularisation | None = None
+    resetting: Resetting | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -149,6 +154,14 @@ class CompiledParticleFilter:
                     "compiled=true: no compiled kernel for pf.regularisation.shrink"
                 )
             reg.inflate(np.eye(self.state_space.dim), 1, self.state_space)  # checks dims
+        rst = self.resetting
+        if rst is not None and rst.reset:
+            raise EstimationError("compiled=true: no compiled kernel for pf.resetting.reset")
+        if rst is not None and rst.active and not can_invert(self.measurement):
+            raise EstimationError(
+                f"resetting needs a measurement model that can invert its measurement; "
+                f"{type(self.measurement).__name__} has no invert()"
+            )
 
     # -- which kernels, and compiling them ------------------------------------------------------
 
@@ -325,6 +338,8 @@ class CompiledParticleFilter:
         self._rng = rng
         if self.recovery is not None:
             self.recovery.reset()
+        if self.resetting is not None:
+            self.resetting.start(prior.kind == "unknown")
         particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         p = np.empty((d + 2, n))
         self._state = EngineState(
@@ -449,6 +464,19 @@ class CompiledParticleFilter:
             else:
                 k1 = n_steps
             t0 = time.perf_counter()
+            k_py = self._numpy_step_at(raw_rows, k, k1)
+            if k_py == k:
+                control = controls[k]
+                recovered[k] = self._numpy_step(k, float(dt[k]), control, raw_rows[k], out)
+                step_time[k] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k % snapshot_every == 0 or k == n_steps - 1):
+                    snapshots[k] = self.snapshot()
+                if progress is not None:
+                    progress(k)
+                k += 1
+                continue
+            k1 = k_py
             buf = step.Buffers(
                 P=s.P, Q=s.Q, lw=s.lw, cand=s.cand, streams=s.streams, ref=s.ref, avg=s.avg
             )
@@ -484,6 +512,72 @@ class CompiledParticleFilter:
             step_time=step_time,
             snapshots=snapshots,
         )
+
+    # -- the steps that run on the numpy path's code ------------------------------------------
+
+    def _numpy_step_at(self, rows: Sequence[np.ndarray], k0: int, k1: int) -> int:
+        """The first step in ``k0 .. k1-1`` that runs on the numpy path's code (``k1`` if
+        none): the first step with measurement rows while resetting's initialisation is
+        pending."""
+        rst = self.resetting
+        if rst is None or not rst._pending_init:
+            return k1
+        for j in range(k0, k1):
+            if rows[j].size:
+                return j
+        return k1
+
+    def _numpy_twin(self) -> Any:
+        from estimators.particle_filter import ParticleFilter
+
+        return ParticleFilter(
+            motion=self.motion,
+            measurement=self.measurement,
+            num_particles=self.num_particles,
+            resampler=self.resampler,
+            extractor=self.extractor,
+            resample_threshold=self.resample_threshold,
+            regularisation=self.regularisation,
+            resetting=self.resetting,
+        )
+
+    def _numpy_step(
+        self, k: int, dt: float, control: FloatArray, rows: FloatArray, out: Any
+    ) -> bool:
+        """Step ``k`` by :meth:`estimators.particle_filter.ParticleFilter.step` on this
+        filter's belief and generator (outputs into ``out``); then this filter's own
+        recovery, as after a compiled step. Returns whether augmented MCL injected."""
+        from estimators.compiled import step as engine
+
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        twin._particles, twin._log_weights = particles, lw
+        o = twin.step(dt, control, rows)
+        self.set_belief(twin._particles, twin._log_weights)
+        out.means[k] = o.mean
+        out.covs[k] = o.cov
+        out.ess[k] = o.ess
+        out.ll[k] = o.log_likelihood
+        flags = engine.FLAG_UPDATED if o.updated else 0
+        flags |= engine.FLAG_RESAMPLED if o.resampled else 0
+        flags |= engine.FLAG_RECOVERED if o.recovered else 0
+        out.flags[k] = flags
+        if o.recovered and not o.updated:
+            self._last_rows = rows
+            self._after_degenerate()
+        rec = self.recovery
+        if rec is None or not rec.inject or not o.updated:
+            return False
+        avg = self._s.avg  # augmented MCL's averages, updated as the kernel does
+        if avg[0] == avg[0]:
+            avg[0] += rec.alpha_slow * (o.log_likelihood - avg[0])
+            avg[1] += rec.alpha_fast * (o.log_likelihood - avg[1])
+        else:
+            avg[:] = o.log_likelihood
+        if o.resampled and avg[0] - avg[1] > rec.min_drop:
+            return self._inject(o.mean)
+        return False
 
     # -- the recovery hooks (Python, between compiled calls) ------------------------------------
 
