@@ -59,11 +59,16 @@ class MrclamOptions:
         Stop the run where the robot's ground truth ends (Robot1: ~772 s).
     duration : float or None
         Keep only the first ``duration`` seconds after step 0 (quick runs and tests).
+    odometry_delay : float
+        Seconds by which the robot's motion follows its logged odometry (the commands): each
+        odometry time is shifted by it before the segments are cut. MRCLAM's robots follow
+        their commands by about 0.2 s (:mod:`datasets.calibration`).
     """
 
     max_gap: float = 0.5
     truncate_to_truth: bool = True
     duration: float | None = None
+    odometry_delay: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.max_gap, bool) or not (
@@ -74,6 +79,13 @@ class MrclamOptions:
             isinstance(self.duration, int | float) and self.duration > 0
         ):
             raise DatasetError(f"dataset.duration must be > 0 s or null, got {self.duration!r}")
+        if isinstance(self.odometry_delay, bool) or not (
+            isinstance(self.odometry_delay, int | float) and abs(self.odometry_delay) <= 5.0
+        ):
+            raise DatasetError(
+                f"dataset.odometry_delay must be a number of seconds in [-5, 5], "
+                f"got {self.odometry_delay!r}"
+            )
         if not isinstance(self.truncate_to_truth, bool):
             raise DatasetError("dataset.truncate_to_truth must be true or false")
 
@@ -165,6 +177,22 @@ def odometry_segments(
     return [np.ascontiguousarray(s) for s in out]
 
 
+def read_motion_streams(root: str | os.PathLike[str], robot: int) -> tuple[FloatArray, FloatArray]:
+    """Robot ``robot``'s odometry ``(M, 3)`` [t, v, w] (of duplicate time stamps the last row
+    kept) and Vicon truth ``(G, 4)`` [t, x, y, heading], as in the files (Unix times)."""
+    base = Path(root)
+    odom_path = base / f"Robot{robot}_Odometry.dat"
+    gt_path = base / f"Robot{robot}_Groundtruth.dat"
+    odom = read_table(odom_path, 3)
+    gt = read_table(gt_path, 4)
+    _increasing(odom_path, odom[:, 0], strict=False)
+    _increasing(gt_path, gt[:, 0], strict=True)
+    # Duplicate odometry stamps: keep the last row of each run of equal times.
+    keep = np.ones(len(odom), dtype=bool)
+    keep[:-1] = odom[1:, 0] != odom[:-1, 0]
+    return odom[keep], gt
+
+
 def load_mrclam(
     root: str | os.PathLike[str], *, robot: int = 1, options: MrclamOptions | None = None
 ) -> Episode:
@@ -180,17 +208,11 @@ def load_mrclam(
     odom_path = base / f"Robot{robot}_Odometry.dat"
     meas_path = base / f"Robot{robot}_Measurement.dat"
     gt_path = base / f"Robot{robot}_Groundtruth.dat"
-    odom = read_table(odom_path, 3)
+    odom, gt = read_motion_streams(base, robot)
     meas = read_table(meas_path, 4)
-    gt = read_table(gt_path, 4)
-    _increasing(odom_path, odom[:, 0], strict=False)
     _increasing(meas_path, meas[:, 0], strict=False)
-    _increasing(gt_path, gt[:, 0], strict=True)
-
-    # Duplicate odometry stamps: keep the last row of each run of equal times.
-    keep = np.ones(len(odom), dtype=bool)
-    keep[:-1] = odom[1:, 0] != odom[:-1, 0]
-    odom = odom[keep]
+    # The robot executes a command odometry_delay seconds after it is logged.
+    odom[:, 0] += opts.odometry_delay
 
     subject_of = {int(b): int(s) for s, b in barcodes}
     lm_ids = tuple(int(s) for s in lm_table[:, 0])

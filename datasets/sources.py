@@ -51,9 +51,15 @@ def mrclam(
     max_gap: float = 0.5,
     truncate_to_truth: bool = True,
     duration: float | None = None,
+    odometry_delay: float = 0.0,
 ) -> Episode:
     """One robot of a UTIAS MRCLAM dataset folder (:mod:`datasets.mrclam`)."""
     from datasets.mrclam import MrclamOptions, load_mrclam
 
-    options = MrclamOptions(max_gap=max_gap, truncate_to_truth=truncate_to_truth, duration=duration)
+    options = MrclamOptions(
+        max_gap=max_gap,
+        truncate_to_truth=truncate_to_truth,
+        duration=duration,
+        odometry_delay=odometry_delay,
+    )
     return load_mrclam(Path(root), robot=robot, options=options)

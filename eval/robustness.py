@@ -310,20 +310,22 @@ def scenario_mrclam(opts: Options) -> list[Row]:
         return [Row("mrclam", "MRCLAM_Dataset6 not found", "-", False, "-")]
     rows: list[Row] = []
     robots = range(1, 3) if opts.quick else range(1, 6)
-    seed = opts.seeds[0] if opts.seeds is not None else 0
+    fs = opts.filter_seeds(10, 3)
     for r in robots:
         base = ["experiment=mrclam", f"dataset.root={root}", f"dataset.robot={r}"]
-        pf = run_metrics([*base, "estimator=pf", f"seed={seed}", *opts.pf])["ate_rmse"]
+        pf = [run_metrics([*base, "estimator=pf", f"seed={s}", *opts.pf])["ate_rmse"] for s in fs]
         ekf = run_metrics([*base, "estimator=ekf"])["ate_rmse"]
-        goal = "<= EKF" + (" and <= 0.14 m" if r == 1 else "")
-        ok = pf <= ekf and (r != 1 or pf <= 0.14)
+        goal = "<= EKF" + (" and <= 0.14 m" if r == 1 else "") + ", every seed"
+        worst = max(pf)
+        ok = worst <= ekf and (r != 1 or worst <= 0.14)
         rows.append(
             Row(
                 "mrclam",
-                f"Robot{r}: PF ATE {_fmt(pf)} / EKF {_fmt(ekf)}",
+                f"Robot{r}: PF ATE mean {_fmt(float(np.mean(pf)))}, worst {_fmt(worst)} "
+                f"/ EKF {_fmt(ekf)}",
                 goal,
                 ok,
-                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={seed}",
+                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={_span(fs)}",
             )
         )
     return rows

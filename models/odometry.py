@@ -14,6 +14,9 @@ relative motion ``delta = (dx, dy, dyaw)`` and its covariance ``Sigma``, and the
 The cost of a step is O(K + N), not O(K N): it scales with the measurement updates, not the
 odometry rate.
 
+Calibration: the segments' commands are scaled first (``scale_v v``, ``scale_w w``; 1 by
+default), for odometry that logs the commands rather than the motion.
+
 Noise: each segment's distance ``v dt`` and turn ``w dt`` get independent zero-mean errors of
 variance ``sigma_v^2 dt + alpha_v^2 |v dt|`` and ``sigma_w^2 dt + alpha_w^2 |w dt| +
 alpha_vw^2 |v dt|`` (white-noise densities plus terms that grow with the motion). Both are
@@ -113,6 +116,11 @@ class UnicycleOdometry:
         Turn error growing with the angle turned, sqrt(rad).
     alpha_vw : float
         Turn error growing with the distance travelled, rad/sqrt(m).
+    scale_v, scale_w : float
+        Calibration factors: the robot moves ``scale_v * v`` and turns ``scale_w * w`` for a
+        logged command ``(v, w)`` (1 = the odometry is right; :mod:`datasets.calibration`
+        estimates ``scale_v`` from a log with truth). The noise terms apply to the scaled
+        motion.
     """
 
     #: The sensor suite (``Episode.kind``) this model is written for.
@@ -123,6 +131,8 @@ class UnicycleOdometry:
     alpha_v: float = 0.05
     alpha_w: float = 0.1
     alpha_vw: float = 0.05
+    scale_v: float = 1.0
+    scale_w: float = 1.0
     state_space: StateSpace = field(default=POSE_SPACE)
     _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -131,6 +141,10 @@ class UnicycleOdometry:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ModelError(f"motion.{name} must be >= 0, got {value}")
+        for name in ("scale_v", "scale_w"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0 < value <= 10):
+                raise ModelError(f"motion.{name} must be in (0, 10], got {value}")
         if self.state_space.dim != 3:
             raise ModelError("the unicycle model tracks the pose [x, y, yaw] only")
 
@@ -156,8 +170,8 @@ class UnicycleOdometry:
         for dt, v, w in seg.reshape(-1, 3).tolist():
             if dt < 0:
                 raise ModelError("unicycle control: a segment has a negative dt")
-            dd = v * dt
-            dth = w * dt
+            dd = self.scale_v * v * dt
+            dth = self.scale_w * w * dt
             mid = th + 0.5 * dth
             half = 0.5 * dth
             chord = dd * (math.sin(half) / half) if abs(half) > 1e-9 else dd
@@ -217,6 +231,8 @@ class UnicycleOdometry:
             alpha_v=float(self.alpha_v),
             alpha_w=float(self.alpha_w),
             alpha_vw=float(self.alpha_vw),
+            scale_v=float(self.scale_v),
+            scale_w=float(self.scale_w),
         )
 
     def sample(

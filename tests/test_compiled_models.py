@@ -100,12 +100,15 @@ def test_imu_accel_with_the_seed_measurement(short_episode: Episode) -> None:
     compare_pair(pc, pn, steps_of(short_episode, 8), "systematic", pylon_prior(short_episode))
 
 
-def test_unicycle_with_range_bearing() -> None:
+@pytest.mark.parametrize(
+    "motion", [UnicycleOdometry(), UnicycleOdometry(scale_v=0.94, scale_w=1.1)], ids=["1", "scaled"]
+)
+def test_unicycle_with_range_bearing(motion: UnicycleOdometry) -> None:
     """experiment=mrclam's models: odometry segments, several identified landmarks a step, the
-    model's own outlier mixture, resampling when ESS < N/2."""
+    model's own outlier mixture, resampling when ESS < N/2; the odometry's scale factors."""
     meas = RangeBearingMeasurement(landmarks=LANDMARKS, outlier_prob=0.05)
     pc, pn = pair(
-        UnicycleOdometry(),
+        motion,
         meas,
         2100,
         resampler=resampling.systematic,

@@ -13,6 +13,13 @@ defaults:
 
 dataset:
   root: ../shared/data/MRCLAM_Dataset6   # relative to where you run python -m eval
+  # The robots follow their logged odometry (velocity commands) by about 0.18 s and cover 94%
+  # of the commanded distance: `python scripts/calibrate_mrclam_odometry.py` measures both
+  # against the Vicon truth, per robot; the values here are those of robots 2 and 3 (Robot1
+  # and robots 4-5, the tuning recipe's held-out data, were not used to set them).
+  odometry_delay: 0.18
+motion:
+  scale_v: 0.94
 particles: 1000
 resample_threshold: 0.5
 # From an unknown start the PF draws its particles from the first landmark rows (positions on

@@ -8,3 +8,5 @@ sigma_w: 0.02     # rad/sqrt(s)
 alpha_v: 0.05     # sqrt(m)
 alpha_w: 0.1      # sqrt(rad)
 alpha_vw: 0.05    # rad/sqrt(m)
+scale_v: 1.0      # calibration: the robot moves scale_v * v for a logged v
+scale_w: 1.0      # and turns scale_w * w

@@ -53,6 +53,8 @@ class UnicycleRecord(NamedTuple):
     alpha_v: float
     alpha_w: float
     alpha_vw: float
+    scale_v: float
+    scale_w: float
 
 
 class PylonRecord(NamedTuple):

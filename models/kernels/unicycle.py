@@ -61,8 +61,8 @@ def unicycle_prepare(rec, ctrl, dt, sv):
     sxy = 0.0
     for k in range(ctrl.shape[0]):
         sdt = ctrl[k, 0]
-        v = ctrl[k, 1]
-        w = ctrl[k, 2]
+        v = rec.scale_v * ctrl[k, 1]
+        w = rec.scale_w * ctrl[k, 2]
         dd = v * sdt
         dth = w * sdt
         mid = th + 0.5 * dth
