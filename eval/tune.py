@@ -2,27 +2,30 @@
 
 Recommended use (docs/how-to/tuning.md)::
 
-    python -m eval.tune estimator=pf,ekf,ukf experiment=mrclam train=1,2,3 test=4,5
+    python -m eval.tune estimator=pf,ekf,ukf experiment=mrclam train=1,2,3 test=4,5 jobs=2
 
 For each estimator it
 
+0. **holds back** the last training dataset from the search when there are three or more
+   (``holdback=``), for the adoption check;
 1. **searches** the noise parameters declared for its models in ``configs/search/<group>/
    <option>.yaml`` with Hydra's Optuna sweeper (TPE, ``trials`` trials, a fixed sampler seed;
    trial 0 is the shipped defaults), each trial scored by :mod:`eval.tune_objective` on every
-   training dataset and filter seed (``seeds``; one seed for a deterministic filter, found by
-   running the defaults at two): ``ate_rmse`` where the data have ground truth, else
+   searched training dataset and filter seed (``seeds``; one seed for a deterministic filter,
+   found by running the defaults at two): ``ate_rmse`` where the data have ground truth, else
    ``path_rmse`` with an expected path, else the negative mean predictive log-likelihood
    (``objective=auto``);
 2. **chooses**: a deterministic filter's best trial is exact; a stochastic filter's best score
    is partly luck (the best of many means over a few seeds), so its ``top`` best trials re-run
    on ``recheck`` fresh training seeds and the best there is chosen;
-3. **adopts** the choice only if it beats the defaults on the training data (a stochastic
-   filter: on ``recheck`` further fresh seeds, neither searched nor used to choose), else keeps
-   the defaults, and writes the result as a preset, ``OUT/presets/experiment/
-   tuned_<estimator>.yaml``, that reruns with ``python -m eval --config-dir OUT/presets
-   experiment=tuned_<estimator> ...``;
+3. **adopts** the choice only if it beats the defaults on the searched training data (a
+   stochastic filter: on ``recheck`` further fresh seeds, neither searched nor used to choose)
+   and on the held-back training data (at the same seeds), else keeps the defaults, and writes
+   the result as a preset, ``OUT/presets/experiment/tuned_<estimator>.yaml``, that reruns with
+   ``python -m eval --config-dir OUT/presets experiment=tuned_<estimator> ...``;
 4. runs the defaults and the tuned configuration on every **held-out** dataset (``test``) and
-   seed (``test_seeds``), saved as ordinary runs under ``OUT/heldout/``;
+   seed (``test_seeds``; a deterministic filter at the first two, and where they agree that run
+   stands for every seed), saved as ordinary runs under ``OUT/heldout/``;
 
 then writes ``OUT/tune_report.md`` (default against tuned per estimator on the held-out data,
 paired over datasets and seeds; the ranking of the tuned estimators and whether it is
@@ -38,7 +41,8 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
 * ``seeds=0,1,2,3`` (filter seeds per training run), ``test_seeds=range(0,10)``;
 * ``trials=20``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
 * ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
-* ``jobs=1`` (trials at a time, in parallel processes with ``jobs=2``);
+* ``holdback=N`` (the last N training datasets are held back; default 1 with three or more);
+* ``jobs=1`` (processes: trials at a time, and the runs outside the search in worker processes);
 * ``markdown=FILE``: also write a results page (command, machine, tables) for docs/results/;
 * ``out=outputs/tune/<time>`` (an existing directory resumes: an estimator finished with the same
   config and arguments is reused from ``OUT/<est>/result.json``, finished held-out runs are kept).
@@ -60,11 +64,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from models.errors import EstimationError
+
+if TYPE_CHECKING:
+    from eval.tune_objective import Workers
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 SEARCH_GROUPS = ("motion", "measurement")
@@ -83,6 +90,7 @@ OWN_KEYS = (
     "recheck",
     "jobs",
     "markdown",
+    "holdback",
 )
 #: Which dataset key a bare ``train=``/``test=`` value sets, per dataset.
 DATASET_KEYS = {"mrclam": "robot", "sim": "seed", "csv": "path", "e205": "path"}
@@ -109,8 +117,29 @@ class TuneArgs:
     recheck: int = 4
     jobs: int = 1
     markdown: Path | None = None
+    holdback: int | None = None
     overrides: list[str] = field(default_factory=list)
     argv: list[str] = field(default_factory=list)
+
+
+def progress(message: str) -> None:
+    """One line of progress on the terminal (long steps say what they are doing)."""
+    print(message, flush=True)
+
+
+def held_back_count(args: TuneArgs) -> int:
+    """How many training datasets are held back from the search for the adoption check:
+    ``holdback=`` if given, else one when there are three or more."""
+    if args.holdback is not None:
+        return args.holdback
+    return 1 if len(args.train) >= 3 else 0
+
+
+def split_train(args: TuneArgs) -> tuple[list[str], list[str]]:
+    """The training datasets the search runs on, and those held back (the last ones given)."""
+    n = held_back_count(args)
+    cut = len(args.train) - n
+    return args.train[:cut], args.train[cut:]
 
 
 def parse_list(text: str) -> list[str]:
@@ -175,6 +204,13 @@ def parse_args(argv: Sequence[str]) -> TuneArgs:
             setattr(a, name, value)
     if own.get("markdown"):
         a.markdown = Path(own["markdown"])
+    if "holdback" in own:
+        a.holdback = _ints(own["holdback"], "holdback")[0]
+        if a.holdback >= len(a.train):
+            raise TuneError(
+                f"holdback={a.holdback} leaves no training dataset to search "
+                f"({len(a.train)} in train=)"
+            )
     a.argv = list(argv)
     a.objective = own.get("objective", "auto")
     if a.objective not in ("auto", "ate_rmse", "path_rmse", "nll"):
@@ -342,15 +378,38 @@ def search_command(
     ]
 
 
-def run_search(cmd: list[str], sweep_dir: Path) -> dict[str, Any]:
-    """Run the sweeper; its ``optimization_results.yaml`` (best params and value)."""
+def _search_progress(sweep_dir: Path, seen: int, trials: int, t0: float) -> int:
+    """Print a line when more trials have finished; returns the number finished."""
+    values = trial_values(sweep_dir)
+    if len(values) > seen:
+        progress(
+            f"  {len(values)}/{trials} trials done, best {min(values):.4f} "
+            f"({time.perf_counter() - t0:.0f} s)"
+        )
+    return max(seen, len(values))
+
+
+def run_search(cmd: list[str], sweep_dir: Path, trials: int = 0) -> dict[str, Any]:
+    """Run the sweeper, printing a line per finished trial; its ``optimization_results.yaml``
+    (best params and value)."""
     sweep_dir.mkdir(parents=True, exist_ok=True)
     env = {
         **os.environ,
         "PYTHONPATH": str(CONFIG_DIR.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""),
     }
+    t0 = time.perf_counter()
     with open(sweep_dir / "search.log", "w") as log:
-        proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        seen = 0
+        try:
+            while proc.poll() is None:
+                time.sleep(2.0)
+                seen = _search_progress(sweep_dir, seen, trials, t0)
+        except BaseException:
+            proc.terminate()
+            proc.wait()
+            raise
+        _search_progress(sweep_dir, seen, trials, t0)
     results = sweep_dir / "optimization_results.yaml"
     if proc.returncode != 0 or not results.is_file():
         tail = (sweep_dir / "search.log").read_text().strip().splitlines()[-1:] or ["?"]
@@ -412,9 +471,12 @@ class Selection:
 
     ``candidates``: the best trials by their search score, each re-run on ``rerank_seeds`` (a
     stochastic filter); ``chosen``: the candidate best there; ``accept_default`` and
-    ``accept_chosen``: the defaults and the chosen candidate on ``accept_seeds``, seeds neither
-    the search nor the re-ranking saw (paired per dataset and seed); the chosen values are
-    adopted only if they beat the defaults there (``adopted``)."""
+    ``accept_chosen``: the defaults and the chosen candidate on the searched training datasets
+    at ``accept_seeds``, seeds neither the search nor the re-ranking saw (paired per dataset
+    and seed); ``held``: the training datasets held back from the search, on which
+    ``held_default`` and ``held_chosen`` are the defaults and the chosen values at
+    ``held_seeds`` (``held_rows`` per dataset and seed). The chosen values are adopted only if
+    they beat the defaults on both (``adopted``)."""
 
     deterministic: bool
     search_seeds: list[int]
@@ -427,6 +489,11 @@ class Selection:
     accept_rows: list[dict[str, Any]]
     adopted: bool
     reason: str
+    held: list[dict[str, Any]] = field(default_factory=list)
+    held_seeds: list[int] = field(default_factory=list)
+    held_default: float = math.nan
+    held_chosen: float = math.nan
+    held_rows: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _with(cfg: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
@@ -434,6 +501,42 @@ def _with(cfg: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
     for k, v in params.items():
         out = set_key(out, k, v)
     return out
+
+
+def _paired(
+    d_rows: list[dict[str, Any]], c_rows: list[dict[str, Any]], entries: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The defaults' and the chosen values' runs side by side, per dataset and seed (``dataset``
+    the entry itself where ``entries`` are given, else its index)."""
+    return [
+        {
+            "dataset": entries[a["dataset"]] if entries else a["dataset"],
+            "seed": a["seed"],
+            "default": a["value"],
+            "chosen": b["value"],
+        }
+        for a, b in zip(d_rows, c_rows, strict=True)
+    ]
+
+
+def held_back_check(
+    cfg: dict[str, Any],
+    chosen: dict[str, Any],
+    held: list[dict[str, Any]],
+    seeds: list[int],
+    objective: str,
+    pool: Workers | None = None,
+) -> tuple[float, float, list[dict[str, Any]]]:
+    """The defaults and the chosen values on the held-back training datasets ``held`` at
+    ``seeds``: ``(default mean, chosen mean, paired rows)``."""
+    from eval.tune_objective import evaluate
+
+    d_mean, d_rows = evaluate(cfg, held, seeds, objective, pool)
+    c_mean, c_rows = evaluate(_with(cfg, chosen), held, seeds, objective, pool)
+    return d_mean, c_mean, _paired(d_rows, c_rows, held)
+
+
+HELD_LOST = "but not on the held-back training data"
 
 
 def select(
@@ -447,16 +550,21 @@ def select(
     objective: str,
     top: int,
     recheck: int,
+    held: list[dict[str, Any]] | None = None,
+    pool: Workers | None = None,
 ) -> Selection:
     """Choose the tuned values among the search's trials, and decide whether to adopt them.
 
-    A stochastic filter's search score is a mean over a few seeds, so the best of many trials
-    is partly the luckiest; its ``top`` best trials are re-run on ``recheck`` fresh seeds and
-    the best there is chosen. The chosen values are then compared with the defaults on another
-    ``recheck`` fresh seeds, and adopted only if their mean is lower. A deterministic filter's
-    scores are exact: its best trial is adopted if it beats the defaults."""
+    ``train`` are the datasets the search ran on, ``held`` the training datasets held back from
+    it. A stochastic filter's search score is a mean over a few seeds, so the best of many
+    trials is partly the luckiest; its ``top`` best trials are re-run on ``recheck`` fresh
+    seeds and the best there is chosen. The chosen values are then compared with the defaults
+    on another ``recheck`` fresh seeds, on ``train`` and on ``held``, and adopted only if their
+    mean is lower on both. A deterministic filter's scores are exact: its best trial is adopted
+    if it beats the defaults on ``train`` (its search score) and on ``held``."""
     from eval.tune_objective import FAILED, evaluate
 
+    held = list(held or [])
     ok = sorted((t for t in trials if t.value < FAILED), key=lambda t: (t.value, t.number))
     if not ok:
         return Selection(
@@ -471,10 +579,24 @@ def select(
             [],
             False,
             "no trial ran",
+            held,
         )
     if deterministic:
         best = ok[0]
         adopted = best.value < train_default and best.params != defaults
+        reason = (
+            "the best trial beats the defaults on the searched training data"
+            if adopted
+            else "no trial beat the defaults on the training data"
+        )
+        seeds = search_seeds[:1]
+        hd = hc = math.nan
+        hrows: list[dict[str, Any]] = []
+        if adopted and held:
+            progress("  checking the best trial on the held-back training data")
+            hd, hc, hrows = held_back_check(cfg, best.params, held, seeds, objective, pool)
+            adopted = hc < hd
+            reason += " and on the held-back training data" if adopted else f" {HELD_LOST}"
         return Selection(
             True,
             search_seeds,
@@ -486,15 +608,19 @@ def select(
             best.value,
             [],
             adopted,
-            "best trial beats the defaults on the training data"
-            if adopted
-            else "no trial beat the defaults on the training data",
+            reason,
+            held,
+            seeds if held else [],
+            hd,
+            hc,
+            hrows,
         )
     rerank = fresh_seeds(search_seeds, recheck)
     accept = fresh_seeds(rerank, recheck)
     candidates = []
+    progress(f"  re-running the {min(top, len(ok))} best trials on fresh seeds {rerank}")
     for t in ok[:top]:
-        mean, _rows = evaluate(_with(cfg, t.params), train, rerank, objective)
+        mean, _rows = evaluate(_with(cfg, t.params), train, rerank, objective, pool)
         candidates.append(
             {"trial": t.number, "params": t.params, "search": t.value, "rerank": mean}
         )
@@ -513,14 +639,25 @@ def select(
             [],
             False,
             "the defaults were the best candidate",
+            held,
         )
-    d_mean, d_rows = evaluate(cfg, train, accept, objective)
-    c_mean, c_rows = evaluate(_with(cfg, chosen), train, accept, objective)
-    rows = [
-        {"dataset": a["dataset"], "seed": a["seed"], "default": a["value"], "chosen": b["value"]}
-        for a, b in zip(d_rows, c_rows, strict=True)
-    ]
+    progress(f"  checking trial {pick['trial']} against the defaults on seeds {accept}")
+    d_mean, d_rows = evaluate(cfg, train, accept, objective, pool)
+    c_mean, c_rows = evaluate(_with(cfg, chosen), train, accept, objective, pool)
+    rows = _paired(d_rows, c_rows, [])
     adopted = c_mean < d_mean
+    reason = (
+        "the chosen values beat the defaults on fresh seeds of the searched training data"
+        if adopted
+        else "the chosen values did not beat the defaults on fresh seeds of the training data"
+    )
+    hd = hc = math.nan
+    hrows = []
+    if adopted and held:
+        progress("  checking it on the held-back training data")
+        hd, hc, hrows = held_back_check(cfg, chosen, held, accept, objective, pool)
+        adopted = hc < hd
+        reason += " and on the held-back training data" if adopted else f" {HELD_LOST}"
     return Selection(
         False,
         search_seeds,
@@ -532,9 +669,12 @@ def select(
         c_mean,
         rows,
         adopted,
-        "the chosen values beat the defaults on fresh seeds of the training data"
-        if adopted
-        else "the chosen values did not beat the defaults on fresh seeds of the training data",
+        reason,
+        held,
+        accept if held else [],
+        hd,
+        hc,
+        hrows,
     )
 
 
@@ -580,6 +720,14 @@ def write_preset(
     atomic_write_text(path, text + yaml.safe_dump(body, sort_keys=False))
 
 
+def _heldout_run(run_cfg: dict[str, Any], run_dir: Path) -> None:
+    """One held-out run into ``run_dir`` (its dataset read once per process)."""
+    from eval.runner import run
+    from eval.tune_objective import episode_of
+
+    run(run_cfg, run_dir, episode=episode_of(run_cfg["dataset"]))
+
+
 def heldout_runs(
     label: str,
     cfg: dict[str, Any],
@@ -588,15 +736,15 @@ def heldout_runs(
     test: list[dict[str, Any]],
     seeds: list[int],
     out: Path,
+    pool: Workers | None = None,
 ) -> int:
-    """Run ``cfg`` with ``params`` on every held-out dataset and seed; returns runs made
-    (finished runs of the same config are kept)."""
+    """Run ``cfg`` with ``params`` on every held-out dataset and seed (in ``pool``'s worker
+    processes if given); returns runs made (finished runs of the same config are kept)."""
     from datasets.atomic import atomic_write_text
-    from eval.runner import run
     from eval.sweep import resume_status
     from eval.tune_objective import merged_dataset
 
-    made = 0
+    todo = []
     base = cfg
     for k, v in params.items():
         base = set_key(base, k, v)
@@ -619,9 +767,29 @@ def heldout_runs(
             ]
             (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
             atomic_write_text(run_dir / ".hydra" / "overrides.yaml", yaml.safe_dump(ovs))
-            run(run_cfg, run_dir)
-            made += 1
-    return made
+            todo.append((run_cfg, run_dir))
+    if pool is None:
+        for run_cfg, run_dir in todo:
+            _heldout_run(run_cfg, run_dir)
+    else:
+        pool.map(_heldout_run, todo)
+    return len(todo)
+
+
+def heldout_values(
+    out: Path, label: str, n_test: int, seeds: list[int], objective: str
+) -> list[list[float]]:
+    """The objective of the finished held-out runs ``label``, per held-out dataset and seed."""
+    from eval.tune_objective import score
+
+    return [
+        [score(_metrics(out / label / f"test{i}_seed{s}"), objective) for s in seeds]
+        for i in range(n_test)
+    ]
+
+
+def _metrics(run_dir: Path) -> dict[str, Any]:
+    return dict(json.loads((run_dir / "metrics.json").read_text()))
 
 
 # -- the report -----------------------------------------------------------------------------------
@@ -647,6 +815,12 @@ class EstimatorResult:
     heldout_cpu: float
 
 
+def rerun_hint(args: TuneArgs) -> str:
+    """The override that picks the first held-out dataset, e.g. ``dataset.robot=4``."""
+    entry = dataset_entries(args.test[:1], args.dataset_key or "path")[0]
+    return " ".join(f"dataset.{k}={_hydra_value(v)}" for k, v in entry.items())
+
+
 def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
@@ -656,6 +830,14 @@ def _decision(r: EstimatorResult) -> str:
     if not sel.adopted:
         return f"defaults kept ({sel.reason})"
     return "tuned adopted"
+
+
+def _held_check(r: EstimatorResult) -> str:
+    """The held-back training datasets' objective, default → chosen (— where not run)."""
+    sel = r.selection
+    if math.isfinite(sel.held_chosen):
+        return f"{sel.held_default:.4f} → {sel.held_chosen:.4f}"
+    return "—"
 
 
 def _train_check(r: EstimatorResult) -> str:
@@ -693,11 +875,34 @@ def summary_rows(runs: Any, results: list[EstimatorResult], metric: str, name: s
         cells["tuned ≤ default"] = "yes" if ok else "NO"
         cells["decision"] = _decision(r)
         cells[f"train {r.objective}, decisive check: default → tuned"] = _train_check(r)
+        if any(x.selection.held for x in results):
+            cells[f"held-back train {r.objective}: default → tuned"] = _held_check(r)
         cells["wall / CPU [s]"] = (
             f"{r.search_s + r.heldout_s:.0f} / {r.search_cpu + r.heldout_cpu:.0f}"
         )
         summary.append(cells)
     return summary
+
+
+def spread_deterministic(runs: Any, results: list[EstimatorResult], seeds: list[int]) -> Any:
+    """``runs`` with a deterministic estimator's held-out run repeated at every seed of
+    ``seeds`` it was not run at, where its runs on that dataset all gave the same value (it
+    ran at two seeds; :func:`tune_one`): the same table as running it at every seed, so that it
+    pairs with a stochastic filter's runs seed by seed."""
+    import pandas as pd
+
+    parts = [runs]
+    for r in results:
+        if not r.selection.deterministic:
+            continue
+        metric = {"nll": "mean_log_likelihood_per_row"}.get(r.objective, r.objective)
+        for lab in (f"{r.estimator}-default", f"{r.estimator}-tuned"):
+            for _ds, g in runs[runs["label"] == lab].groupby("dataset_id", sort=False):
+                if g[metric].nunique(dropna=False) != 1:
+                    continue
+                have = {int(x) for x in g["seed"]}
+                parts += [g.iloc[:1].assign(seed=s) for s in seeds if s not in have]
+    return pd.concat(parts, ignore_index=True) if len(parts) > 1 else runs
 
 
 def write_tune_report(
@@ -714,10 +919,20 @@ def write_tune_report(
     col = collect_runs(out / "heldout")
     runs = col.runs
     runs["label"] = [str(d).split("/")[0] for d in runs["run_dir"]]
+    made = runs
+    runs = spread_deterministic(runs, results, args.test_seeds)
     objective = results[0].objective if results else "ate_rmse"
     metric = {"nll": "mean_log_likelihood_per_row"}.get(objective, objective)
     name = {"ate_rmse": "ATE RMSE", "path_rmse": "path RMSE"}.get(metric, metric)
     doc = Doc(title=f"Tuning report: {out.name}")
+    searched, held_back = split_train(args)
+    held_text = (
+        f" The search ran on `{', '.join(searched)}`; `{', '.join(held_back)}` "
+        "were held back from it for the adoption check: the chosen values are adopted only if "
+        "they also beat the defaults there (a stochastic filter: at the check's fresh seeds)."
+        if held_back
+        else " No training dataset was held back from the search (fewer than three)."
+    )
     when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     doc.para(
         f"Written {when}. Training datasets `{', '.join(args.train)}`, held-out datasets "
@@ -726,8 +941,10 @@ def write_tune_report(
         f"training datasets and filter seeds {args.seeds} (one seed for a deterministic filter); "
         f"for a particle filter the {args.top} best trials re-run on {args.recheck} fresh seeds "
         f"and the best of them checked against the defaults on {args.recheck} further fresh "
-        f"seeds; held-out seeds {args.test_seeds}. Time in all: {total_s:.0f} s wall, "
+        f"seeds; held-out seeds {args.test_seeds} (a deterministic filter runs the first two; "
+        f"where they agree, that run stands for every seed). Time in all: {total_s:.0f} s wall, "
         f"{total_cpu:.0f} s CPU. Common overrides: `{' '.join(args.overrides) or '(none)'}`."
+        + held_text
     )
     doc.heading("Default against tuned, held-out data")
     doc.table(pd.DataFrame(summary_rows(runs, results, metric, name)))
@@ -737,7 +954,9 @@ def write_tune_report(
         "same dataset and seed. The decisive check is the training objective the adoption "
         "rests on: for a stochastic filter the defaults and the chosen values on training "
         "seeds that neither the search nor the choice among its best trials saw; for a "
-        "deterministic filter the exact training objective."
+        "deterministic filter the exact training objective. Where training data were held back "
+        "from the search, the chosen values must beat the defaults there too (the held-back "
+        "column; — where the first check already failed or the defaults were chosen)."
     )
     for r in results:
         sub = runs[runs["label"].str.startswith(f"{r.estimator}-")].copy()
@@ -764,6 +983,13 @@ def write_tune_report(
                 doc.para(verdict(row, mname, unit))
         sel = r.selection
         doc.para(f"Decision: {_decision(r)}.")
+        if sel.held and math.isfinite(sel.held_chosen):
+            doc.para(
+                f"Held-back training data ({args.dataset_key} "
+                f"{', '.join(str(v) for e in sel.held for v in e.values())}, not searched), "
+                f"seeds {sel.held_seeds}: defaults {sel.held_default:.4f}, chosen "
+                f"{sel.held_chosen:.4f}."
+            )
         if not sel.deterministic and sel.candidates:
             doc.para(
                 f"The {len(sel.candidates)} best trials by their search score (seeds "
@@ -798,7 +1024,7 @@ def write_tune_report(
         doc.para(
             f"Preset: `{r.preset}`; rerun it with `python -m eval --config-dir "
             f"{r.preset.parent.parent} experiment={r.preset.stem}` (plus a dataset choice such "
-            "as `dataset.robot=4`). The search: "
+            f"as `{rerun_hint(args)}`). The search: "
             f"`{' '.join(shlex.quote(c) for c in r.command[1:])}`."
         )
         best_so_far = [min(r.trials[: i + 1]) for i in range(len(r.trials))]
@@ -824,7 +1050,7 @@ def write_tune_report(
     doc.heading("Held-out comparison table")
     from eval.report import comparison_table
 
-    for _ds, g in runs.groupby("dataset_id", sort=False):
+    for _ds, g in made.groupby("dataset_id", sort=False):
         doc.para(f"Dataset `{g['dataset'].iloc[0]}`:")
         doc.table(format_table(comparison_table(g)))
     path = out / TUNE_REPORT
@@ -889,6 +1115,7 @@ def fingerprint(estimator: str, args: TuneArgs, cfg: dict[str, Any], objective: 
                 "top",
                 "recheck",
                 "dataset_key",
+                "holdback",
             )
         },
     }
@@ -924,13 +1151,16 @@ def load_result(path: Path, stamp: str) -> EstimatorResult | None:
         return None
 
 
-def cpu_seconds() -> float:
-    """CPU time of this process and its finished children (user + system), in seconds."""
+def cpu_seconds(pool: Workers | None = None) -> float:
+    """CPU time of this process and its finished children (user + system), and of the tasks
+    ``pool``'s workers ran, in seconds."""
     t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
+    return t.user + t.system + t.children_user + t.children_system + (pool.cpu_s if pool else 0.0)
 
 
-def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
+def tune_one(
+    estimator: str, args: TuneArgs, out: Path, pool: Workers | None = None
+) -> EstimatorResult:
     """Search, selection, preset and held-out runs of one estimator."""
     from eval.tune_objective import evaluate
 
@@ -946,21 +1176,25 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
     if key is None:
         raise TuneError(f"say which dataset key train=/test= set: dataset_key=... ({ds_name})")
     args.dataset_key = key
-    train = dataset_entries(args.train, key)
+    searched, held_back = split_train(args)
+    train = dataset_entries(searched, key)
+    held = dataset_entries(held_back, key)
     test = dataset_entries(args.test, key)
     objective = choose_objective(args.objective, base.cfg, train[0])
     stamp = fingerprint(estimator, args, base.cfg, objective)
     done = load_result(out / estimator / RESULT, stamp)
     if done is not None:
         return done
-    t0, c0 = time.perf_counter(), cpu_seconds()
+    t0, c0 = time.perf_counter(), cpu_seconds(pool)
     quiet = set_key(base.cfg, "output", {**base.cfg.get("output", {}), "progress": False})
     defaults = {k: get_key(base.cfg, k) for k in space}
-    train_default, default_rows = evaluate(quiet, train, args.seeds, objective)
-    probe = default_rows
-    if len(args.seeds) < 2:  # one more run tells a deterministic filter from a stochastic one
-        probe = evaluate(quiet, train[:1], [args.seeds[0], args.seeds[0] + 1], objective)[1]
-    deterministic = is_deterministic(probe)
+    # two runs of the defaults tell a deterministic filter from a stochastic one
+    two = args.seeds[:2] if len(args.seeds) >= 2 else [args.seeds[0], args.seeds[0] + 1]
+    progress(
+        f"  {estimator}: searching on {key} {', '.join(searched)}"
+        + (f"; {key} {', '.join(held_back)} held back for the adoption check" if held_back else "")
+    )
+    deterministic = is_deterministic(evaluate(quiet, train[:1], two, objective, pool)[1])
     search_seeds = args.seeds[:1] if deterministic else list(args.seeds)
     cmd = search_command(
         [*args.overrides, f"estimator={estimator}"],
@@ -974,8 +1208,13 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         first=defaults,
         jobs=args.jobs,
     )
-    run_search(cmd, out / estimator / "search")
+    run_search(cmd, out / estimator / "search", args.trials)
     trials = read_trials(out / estimator / "search", space)
+    # trial 0 ran the defaults on the search's datasets and seeds: the score to beat
+    if trials and trials[0].number == 0 and trials[0].params == defaults:
+        train_default = trials[0].value
+    else:
+        train_default = evaluate(quiet, train, search_seeds, objective, pool)[0]
     sel = select(
         quiet,
         trials,
@@ -987,6 +1226,8 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         objective,
         args.top,
         args.recheck,
+        held,
+        pool,
     )
     best = sel.chosen if sel.adopted else {}
     from datasets.atomic import atomic_write_text
@@ -995,7 +1236,7 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         out / estimator / "selection.json",
         json.dumps({"train_default": train_default, **sel.__dict__}, indent=1, default=str) + "\n",
     )
-    search_s, search_cpu = time.perf_counter() - t0, cpu_seconds() - c0
+    search_s, search_cpu = time.perf_counter() - t0, cpu_seconds(pool) - c0
     preset = out / "presets" / "experiment" / f"tuned_{estimator}.yaml"
     header = (
         f"{estimator} tuned by python -m eval.tune on {key} {', '.join(args.train)} "
@@ -1004,11 +1245,20 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         f"Rerun: python -m eval --config-dir {preset.parent.parent} experiment={preset.stem}"
     )
     write_preset(preset, base.cfg, base.choices, best, header)
-    t1, c1 = time.perf_counter(), cpu_seconds()
+    t1, c1 = time.perf_counter(), cpu_seconds(pool)
+    progress(f"  {estimator}: held-out runs on {key} {', '.join(args.test)}")
     for label, params in ((f"{estimator}-default", {}), (f"{estimator}-tuned", best)):
-        heldout_runs(
-            label, base.cfg, params, base.overrides, test, args.test_seeds, out / "heldout"
-        )
+        seeds = list(args.test_seeds)
+        if deterministic and len(seeds) > 2:
+            # two seeds show that the held-out runs repeat too; then one run stands for all
+            two_runs = seeds[:2]
+            heldout_runs(
+                label, base.cfg, params, base.overrides, test, two_runs, out / "heldout", pool
+            )
+            values = heldout_values(out / "heldout", label, len(test), two_runs, objective)
+            if all(v[0] == v[1] for v in values):
+                seeds = two_runs
+        heldout_runs(label, base.cfg, params, base.overrides, test, seeds, out / "heldout", pool)
     result = EstimatorResult(
         estimator=estimator,
         objective=objective,
@@ -1025,7 +1275,7 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
         heldout_s=time.perf_counter() - t1,
         selection=sel,
         search_cpu=search_cpu,
-        heldout_cpu=cpu_seconds() - c1,
+        heldout_cpu=cpu_seconds(pool) - c1,
     )
     save_result(out / estimator / RESULT, result, stamp)
     return result
@@ -1034,8 +1284,14 @@ def tune_one(estimator: str, args: TuneArgs, out: Path) -> EstimatorResult:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     t0, c0 = time.perf_counter(), cpu_seconds()
+    pool: Workers | None = None
     try:
         args = parse_args(argv)
+        if args.jobs > 1:
+            from eval.tune_objective import Workers
+
+            # the runs outside the search (the choice, the checks, the held-out runs)
+            pool = Workers(args.jobs)
         stamp = _dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
         out = args.out or Path("outputs") / "tune" / stamp
         out.mkdir(parents=True, exist_ok=True)
@@ -1043,10 +1299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         inside_s = inside_cpu = 0.0
         for est in args.estimators:
             print(f"tuning {est} ({args.trials} trials)...", flush=True)
-            w, c = time.perf_counter(), cpu_seconds()
-            r = tune_one(est, args, out)
+            w, c = time.perf_counter(), cpu_seconds(pool)
+            r = tune_one(est, args, out, pool)
             inside_s += time.perf_counter() - w
-            inside_cpu += cpu_seconds() - c
+            inside_cpu += cpu_seconds(pool) - c
             print(
                 f"  {est}: train {r.objective} {r.train_default:.4f} -> best trial "
                 f"{r.train_best:.4f}; {_decision(r)}; search {r.search_s:.0f} s "
@@ -1055,6 +1311,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 flush=True,
             )
             results.append(r)
+        if pool is not None:
+            # its workers exit: from here on their whole CPU time (start-up too) is in the
+            # children's times
+            pool.close()
+            pool = None
         from eval.report import write_report
 
         write_report(out / "heldout")
@@ -1075,6 +1336,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if pool is not None:
+            pool.close()
     print(f"tuning report: {path}\n  held-out runs: {out / 'heldout' / 'report.md'}")
     print(f"  wall time {time.perf_counter() - t0:.0f} s, CPU {cpu_seconds() - c0:.0f} s")
     return 0

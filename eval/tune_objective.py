@@ -25,6 +25,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -55,34 +56,106 @@ def score(metrics: dict[str, Any], objective: str) -> float:
     return float(value) if value is not None else math.nan
 
 
-def evaluate(cfg: dict[str, Any], train: list[dict[str, Any]], seeds: list[int], objective: str):
-    """Per (dataset index, seed): the objective of ``cfg`` (``FAILED`` where a run fails).
+def _timed(fn: Callable[..., Any], args: tuple[Any, ...]) -> tuple[Any, float]:
+    t = time.process_time()
+    out = fn(*args)
+    return out, time.process_time() - t
 
-    Returns ``(mean, rows)`` with ``rows`` a list of ``{"dataset", "seed", "value"}``."""
+
+class Workers:
+    """Worker processes (``spawn``ed) for independent runs, and the CPU time their tasks took
+    (which the parent's own and children's times do not show until the workers exit).
+
+    ``map(fn, arglists)`` runs ``fn(*args)`` for every ``args`` and returns the results in
+    order; ``fn`` must be a module-level function."""
+
+    def __init__(self, n: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.n = n
+        self.cpu_s = 0.0
+        self._pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+
+    def map(self, fn: Callable[..., Any], arglists: list[tuple[Any, ...]]) -> list[Any]:
+        futures = [self._pool.submit(_timed, fn, a) for a in arglists]
+        out = []
+        for f in futures:
+            value, cpu = f.result()
+            self.cpu_s += cpu
+            out.append(value)
+        return out
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def episode_of(ds_cfg: dict[str, Any]) -> Any:
+    """The dataset ``ds_cfg`` describes, read once per process."""
     from eval import wiring
+
+    key = json.dumps(ds_cfg, sort_keys=True)
+    if key not in _EPISODES:
+        _EPISODES[key] = wiring.build_dataset(ds_cfg)
+    return _EPISODES[key]
+
+
+def run_value(cfg: dict[str, Any], override: dict[str, Any], seed: int, objective: str) -> float:
+    """The objective of ``cfg`` on one dataset entry and filter seed (``FAILED`` where the run
+    fails or has no such reference)."""
     from eval.runner import execute
 
-    rows: list[dict[str, Any]] = []
-    for i, override in enumerate(train):
-        ds_cfg = merged_dataset(cfg["dataset"], override)
-        key = json.dumps(ds_cfg, sort_keys=True)
-        if key not in _EPISODES:
-            _EPISODES[key] = wiring.build_dataset(ds_cfg)
-        values: list[float] = []
-        for j, seed in enumerate(seeds):
-            if j >= 2 and len(values) >= 2 and values[0] == values[1]:
-                break  # deterministic: more seeds repeat the same run
-            run_cfg = {**cfg, "dataset": ds_cfg, "seed": int(seed)}
-            try:
-                m = execute(run_cfg, episode=_EPISODES[key]).result.metrics
-                value = score(m, objective)
-            except EstimationError as exc:
-                print(f"trial run failed ({exc}); scored {FAILED:g}", file=sys.stderr)
-                value = FAILED
-            if not math.isfinite(value):
-                value = FAILED
-            values.append(value)
-            rows.append({"dataset": i, "seed": int(seed), "value": value})
+    ds_cfg = merged_dataset(cfg["dataset"], override)
+    run_cfg = {**cfg, "dataset": ds_cfg, "seed": int(seed)}
+    try:
+        value = score(execute(run_cfg, episode=episode_of(ds_cfg)).result.metrics, objective)
+    except EstimationError as exc:
+        print(f"trial run failed ({exc}); scored {FAILED:g}", file=sys.stderr)
+        value = FAILED
+    return value if math.isfinite(value) else FAILED
+
+
+def evaluate(
+    cfg: dict[str, Any],
+    train: list[dict[str, Any]],
+    seeds: list[int],
+    objective: str,
+    pool: Workers | None = None,
+):
+    """Per (dataset index, seed): the objective of ``cfg`` (``FAILED`` where a run fails).
+
+    A dataset whose first two seeds give the same value (a deterministic filter) is not run at
+    further seeds. ``pool``: run the dataset-seed pairs in these worker processes (the first
+    two seeds of every dataset, then the rest where needed), else one after the other.
+
+    Returns ``(mean, rows)`` with ``rows`` a list of ``{"dataset", "seed", "value"}``."""
+    values: dict[tuple[int, int], float] = {}
+
+    def run_all(pairs: list[tuple[int, int]]) -> None:
+        if pool is None:
+            for i, j in pairs:
+                values[(i, j)] = run_value(cfg, train[i], seeds[j], objective)
+        else:
+            got = pool.map(run_value, [(cfg, train[i], seeds[j], objective) for i, j in pairs])
+            values.update(zip(pairs, got, strict=True))
+
+    def repeats(i: int) -> bool:
+        return len(seeds) > 2 and values[(i, 0)] == values[(i, 1)]
+
+    if pool is None:
+        for i in range(len(train)):
+            run_all([(i, j) for j in range(min(2, len(seeds)))])
+            if not repeats(i):
+                run_all([(i, j) for j in range(2, len(seeds))])
+    else:
+        run_all([(i, j) for i in range(len(train)) for j in range(min(2, len(seeds)))])
+        run_all([(i, j) for i in range(len(train)) if not repeats(i) for j in range(2, len(seeds))])
+    rows = [
+        {"dataset": i, "seed": int(seeds[j]), "value": values[(i, j)]}
+        for i in range(len(train))
+        for j in range(len(seeds))
+        if (i, j) in values
+    ]
     mean = sum(r["value"] for r in rows) / len(rows) if rows else FAILED
     return mean, rows
 

@@ -82,6 +82,38 @@ def test_every_search_space_names_real_parameters_of_its_model(path: Path) -> No
         assert m, f"{key}: {expr}"
         lo, hi = float(m.group(1)), float(m.group(2))
         assert 0 < lo < model[name] < hi, f"{key}: the default {model[name]} lies outside"
+        # narrow and centred (log scale) on the default: a factor of about 3 either way (9 in a
+        # variance), so a search cannot run to extremes that fit the training data only
+        factor = 9.0 if name.endswith("_var") else 3.0
+        for ratio in (model[name] / lo, hi / model[name]):
+            assert factor / 1.02 <= ratio <= factor * 1.02, f"{key}: {lo}..{hi}"
+
+
+@pytest.mark.parametrize("path", SEARCH, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_the_sampler_keeps_every_trial_inside_the_declared_space(path: Path) -> None:
+    import optuna
+    from hydra_plugins.hydra_optuna_sweeper._impl import create_params_from_overrides
+
+    from eval.tune_sampler import defaults_first_tpe
+
+    group, option = path.parent.name, path.stem
+    model = yaml.safe_load((REPO / "configs" / group / f"{option}.yaml").read_text())
+    space = tune.search_space({group: option})
+    # the distributions exactly as the sweeper parses the file
+    dists, fixed = create_params_from_overrides([f"{k}={v}" for k, v in space.items()])
+    assert set(dists) == set(space) and not fixed
+    defaults = {k: model[k.partition(".")[2]] for k in space}
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=defaults_first_tpe(defaults, seed=0, n_startup_trials=3))
+    for _ in range(12):
+        trial = study.ask(fixed_distributions=dists)
+        # an objective that rewards ever larger values: TPE pushes to the upper bounds
+        study.tell(trial, -sum(math.log(v) for v in trial.params.values()))
+    assert study.trials[0].params == pytest.approx(defaults)
+    for t in study.trials:
+        for k, v in t.params.items():
+            assert dists[k].low <= v <= dists[k].high, f"{k}={v}"
+    assert all(dists[k].high < 3.1 * defaults[k] for k in space if not k.endswith("_var"))
 
 
 def test_search_space_of_the_mrclam_models() -> None:
@@ -144,7 +176,7 @@ class FakeObjective:
         self.true, self.lucky, self.search_seeds = true, lucky, search_seeds
         self.calls: list[tuple[float, list[int]]] = []
 
-    def __call__(self, cfg, train, seeds, objective):  # type: ignore[no-untyped-def]
+    def __call__(self, cfg, train, seeds, objective, pool=None):  # type: ignore[no-untyped-def]
         x = cfg["measurement"]["sigma"]
         self.calls.append((x, list(seeds)))
         rows = []
@@ -250,6 +282,157 @@ def test_a_deterministic_filter_adopts_its_best_trial_only_below_the_defaults() 
     trials = [tune.Trial(0, {"m.s": 0.1}, 0.25), tune.Trial(1, {"m.s": 0.2}, 0.26)]
     sel = tune.select({}, trials, {"m.s": 0.1}, [{}], [0], True, 0.25, "ate_rmse", 3, 4)
     assert not sel.adopted and sel.chosen == {"m.s": 0.1}
+
+
+class ByDataset:
+    """A filter whose objective depends on the dataset entry and the parameter only (plus a
+    small seed term when ``stochastic``): ``table[(sigma, dataset value)]``."""
+
+    def __init__(self, table: dict[tuple[float, int], float], key: str, stochastic: bool):
+        self.table, self.key, self.stochastic = table, key, stochastic
+        self.calls: list[tuple[float, list, list[int]]] = []
+
+    def __call__(self, cfg, train, seeds, objective, pool=None):  # type: ignore[no-untyped-def]
+        x = cfg["measurement"]["sigma"]
+        self.calls.append((x, list(train), list(seeds)))
+        rows = [
+            {
+                "dataset": i,
+                "seed": s,
+                "value": self.table[(x, e[self.key])]
+                + (0.0005 * (s % 3) if self.stochastic else 0),
+            }
+            for i, e in enumerate(train)
+            for s in seeds
+        ]
+        return sum(r["value"] for r in rows) / len(rows), rows
+
+
+@pytest.mark.parametrize("key", ["robot", "seed", "log"])
+def test_values_that_lose_on_the_held_back_dataset_are_not_adopted(
+    monkeypatch: pytest.MonkeyPatch, key: str
+) -> None:
+    import eval.tune_objective as obj
+
+    # 0.2 beats the defaults (0.1) on the searched datasets 1 and 2 but not on held-back 3
+    table = {(0.1, 1): 0.30, (0.1, 2): 0.30, (0.1, 3): 0.30}
+    table |= {(0.2, 1): 0.25, (0.2, 2): 0.25, (0.2, 3): 0.32}
+    fake = ByDataset(table, key, stochastic=True)
+    monkeypatch.setattr(obj, "evaluate", fake)
+    searched, held = [{key: 1}, {key: 2}], [{key: 3}]
+    trials = [tune.Trial(0, {"measurement.sigma": 0.1}, 0.30)]
+    trials.append(tune.Trial(1, {"measurement.sigma": 0.2}, 0.25))
+    cfg = {"measurement": {"sigma": 0.1}}
+    sel = tune.select(
+        cfg,
+        trials,
+        {"measurement.sigma": 0.1},
+        searched,
+        [0, 1],
+        False,
+        0.30,
+        "ate_rmse",
+        top=1,
+        recheck=2,
+        held=held,
+    )
+    assert sel.chosen == {"measurement.sigma": 0.2} and not sel.adopted
+    assert tune.HELD_LOST in sel.reason
+    assert sel.accept_chosen < sel.accept_default  # it did win on the searched datasets
+    assert sel.held == held and sel.held_seeds == sel.accept_seeds == [4, 5]
+    assert sel.held_default == pytest.approx(0.30, abs=0.002)
+    assert sel.held_chosen == pytest.approx(0.32, abs=0.002)
+    assert {r["dataset"][key] for r in sel.held_rows} == {3} and len(sel.held_rows) == 2
+    # the held-back dataset was used by the check only: never searched, never re-ranked
+    assert all(t == held for _x, t, seeds in fake.calls if seeds == [4, 5] and t != searched)
+    assert not any(t == held for _x, t, seeds in fake.calls if seeds == [2, 3])
+    # where the held-back dataset agrees, the same values are adopted
+    table[(0.2, 3)] = 0.27
+    sel = tune.select(
+        cfg,
+        trials,
+        {"measurement.sigma": 0.1},
+        searched,
+        [0, 1],
+        False,
+        0.30,
+        "ate_rmse",
+        top=1,
+        recheck=2,
+        held=held,
+    )
+    assert sel.adopted and "held-back" in sel.reason
+    assert sel.held_chosen == pytest.approx(0.27, abs=0.002)
+
+
+def test_a_deterministic_filter_is_checked_on_the_held_back_dataset_at_one_seed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import eval.tune_objective as obj
+
+    table = {(0.1, 0): 0.20, (0.1, 4): 0.20, (0.2, 0): 0.18, (0.2, 4): 0.21}
+    fake = ByDataset(table, "seed", stochastic=False)
+    monkeypatch.setattr(obj, "evaluate", fake)
+    trials = [tune.Trial(0, {"measurement.sigma": 0.1}, 0.20)]
+    trials.append(tune.Trial(1, {"measurement.sigma": 0.2}, 0.18))
+    cfg = {"measurement": {"sigma": 0.1}}
+    sel = tune.select(
+        cfg,
+        trials,
+        {"measurement.sigma": 0.1},
+        [{"seed": 0}],
+        [0],
+        True,
+        0.20,
+        "ate_rmse",
+        3,
+        4,
+        held=[{"seed": 4}],
+    )
+    assert not sel.adopted and tune.HELD_LOST in sel.reason
+    assert (sel.held_default, sel.held_chosen, sel.held_seeds) == (0.20, 0.21, [0])
+    assert [c[1:] for c in fake.calls] == [([{"seed": 4}], [0])] * 2
+    # no held-back data (fewer than three training datasets): the searched score decides
+    fake.calls.clear()
+    sel = tune.select(
+        cfg, trials, {"measurement.sigma": 0.1}, [{"seed": 0}], [0], True, 0.20, "ate_rmse", 3, 4
+    )
+    assert sel.adopted and fake.calls == [] and math.isnan(sel.held_chosen)
+
+
+@pytest.mark.parametrize(
+    ("train", "holdback", "searched", "held"),
+    [
+        ("1,2,3", None, ["1", "2"], ["3"]),  # three or more: the last one held back
+        ("range(0,5)", None, ["0", "1", "2", "3"], ["4"]),
+        ("a.csv,b.csv", None, ["a.csv", "b.csv"], []),  # two: all searched
+        ("range(0,5)", "2", ["0", "1", "2"], ["3", "4"]),
+        ("1,2,3", "0", ["1", "2", "3"], []),
+    ],
+)
+def test_the_training_datasets_held_back_from_the_search(
+    train: str, holdback: str | None, searched: list[str], held: list[str]
+) -> None:
+    argv = [f"train={train}", "test=9"] + ([f"holdback={holdback}"] if holdback else [])
+    assert tune.split_train(tune.parse_args(argv)) == (searched, held)
+
+
+def test_holding_back_every_training_dataset_is_an_error() -> None:
+    with pytest.raises(tune.TuneError, match="leaves no training dataset") as info:
+        tune.parse_args(["train=1,2", "test=3", "holdback=2"])
+    assert info.value.exit_code == 2
+
+
+@pytest.mark.parametrize(
+    ("argv", "hint"),
+    [
+        (["train=1,2,3", "test=4,5", "dataset_key=robot"], "dataset.robot=4"),
+        (["train=range(0,5)", "test=range(5,10)", "dataset_key=seed"], "dataset.seed=5"),
+        (["train=a.csv", "test=b.csv", "dataset_key=path"], "dataset.path='b.csv'"),
+    ],
+)
+def test_the_rerun_hint_names_the_first_held_out_dataset(argv: list[str], hint: str) -> None:
+    assert tune.rerun_hint(tune.parse_args(argv)) == hint
 
 
 def test_the_sampler_starts_from_the_given_values() -> None:
@@ -401,3 +584,45 @@ def test_an_unknown_override_is_one_line_and_exit_2(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "unknown config key 'partcles'" in proc.stderr
+
+
+def test_runs_in_worker_processes_give_the_serial_values_and_cpu_time() -> None:
+    from eval.tune_objective import Workers, evaluate
+
+    cfg = tune.compose(["estimator=ekf", "dataset=sim", "dataset.n_steps=100", "start=known"]).cfg
+    cfg = tune.set_key(cfg, "output", {**cfg["output"], "progress": False})
+    train = [{"seed": 0}, {"seed": 1}]
+    serial = evaluate(cfg, train, [0, 1, 2], "ate_rmse")
+    pool = Workers(2)
+    try:
+        parallel = evaluate(cfg, train, [0, 1, 2], "ate_rmse", pool)
+    finally:
+        pool.close()
+    assert parallel == serial
+    # a Kalman filter repeats itself at the first two seeds: the third is not run
+    assert [(r["dataset"], r["seed"]) for r in serial[1]] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert pool.cpu_s > 0
+
+
+def test_a_deterministic_run_stands_for_every_held_out_seed_where_its_runs_agree() -> None:
+    import pandas as pd
+
+    sel = tune.Selection(True, [0], [], [], [], {}, 0.2, 0.2, [], False, "x")
+    result = tune.EstimatorResult(
+        "ekf", "ate_rmse", {}, {}, {}, 0.2, 0.2, True, [], [], Path("p"), 0, 0, sel, 0, 0
+    )
+    runs = pd.DataFrame(
+        [
+            {"label": "ekf-default", "dataset_id": "a", "seed": 0, "ate_rmse": 0.3},
+            {"label": "ekf-default", "dataset_id": "a", "seed": 1, "ate_rmse": 0.3},
+            {"label": "ekf-default", "dataset_id": "b", "seed": 0, "ate_rmse": 0.4},
+            {"label": "ekf-default", "dataset_id": "b", "seed": 1, "ate_rmse": 0.41},
+            {"label": "pf-default", "dataset_id": "a", "seed": 0, "ate_rmse": 0.2},
+        ]
+    )
+    out = tune.spread_deterministic(runs, [result], [0, 1, 2, 3])
+    a = out[(out["label"] == "ekf-default") & (out["dataset_id"] == "a")]
+    assert sorted(a["seed"]) == [0, 1, 2, 3] and set(a["ate_rmse"]) == {0.3}
+    # runs that differ are not repeated; other estimators are left alone
+    assert len(out[out["dataset_id"] == "b"]) == 2 and len(out[out["label"] == "pf-default"]) == 1
+    assert tune.spread_deterministic(runs, [], [0, 1, 2, 3]).equals(runs)
