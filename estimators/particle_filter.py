@@ -220,9 +220,8 @@ class ParticleFilter:
             if self.resetting is not None and self.resetting.active:
                 templates = self.motion.sample(self._particles, control, dt, self._rng)
             self._particles, correction = proposed
-        n = len(self._particles)
-        updated = recovered = False
-        log_lik = float("nan")
+        recovered = False
+        ll = None
         if len(measurement):
             ll = self.measurement.log_likelihood(measurement, self._particles) + correction
             if self.resetting is not None:
@@ -239,6 +238,18 @@ class ParticleFilter:
                 # A reset repairs a lost belief (counted in ``recoveries``); the
                 # initialisation from the first measurement is part of the start.
                 recovered = action == "reset"
+        return self._update(ll, measurement, recovered)
+
+    def _update(
+        self, ll: FloatArray | None, measurement: FloatArray, recovered: bool
+    ) -> StepOutput:
+        """The rest of a step once the particles are moved: the update with the rows'
+        log-likelihoods ``ll`` at the particles (``None``: no rows), the estimate, resampling
+        and the recovery. ``recovered``: the step already repaired the belief (a reset)."""
+        n = len(self._particles)
+        updated = False
+        log_lik = float("nan")
+        if ll is not None:
             candidate = self._log_weights + ll
             w, lse = normalize(candidate)
             if (

@@ -227,17 +227,38 @@ class Resetting:
                 self._fast = self._slow
             elif not self._drifting(gap):
                 return particles, log_lik, None
-            count = max(1, round(self.reset_fraction * n))
-            idx = rng.choice(n, size=count, replace=False)
+            out, ll = self.replace(particles, log_lik, rows, measurement, state_space, rng, base)
+            return out, ll, "reset"
         else:
             return particles, log_lik, None
         if len(idx) == 0:
             return particles, log_lik, None
         out = np.array(particles, dtype=np.float64)
         ll = np.array(log_lik, dtype=np.float64)
-        if initialising:
-            out[idx] = inv.invert(rows, base[idx], rng)
-        else:
-            out[idx] = self._draw(rows, base[idx], inv, state_space, rng)
+        out[idx] = inv.invert(rows, base[idx], rng)
         ll[idx] = measurement.log_likelihood(rows, out[idx])
-        return out, ll, "init" if initialising else "reset"
+        return out, ll, "init"
+
+    def replace(
+        self,
+        particles: FloatArray,
+        log_lik: FloatArray,
+        rows: FloatArray,
+        measurement: MeasurementModel,
+        state_space: StateSpace,
+        rng: np.random.Generator,
+        templates: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """A reset: ``reset_fraction`` of the particles (chosen at random) replaced by states
+        drawn from the rows (headings from ``templates``, default the particles, spread by
+        ``heading_std``); returns the particles and the rows' log-likelihoods at them."""
+        inv: InvertibleMeasurement = measurement  # type: ignore[assignment]
+        base = particles if templates is None else templates
+        n = len(particles)
+        count = max(1, round(self.reset_fraction * n))
+        idx = rng.choice(n, size=count, replace=False)
+        out = np.array(particles, dtype=np.float64)
+        ll = np.array(log_lik, dtype=np.float64)
+        out[idx] = self._draw(rows, base[idx], inv, state_space, rng)
+        ll[idx] = measurement.log_likelihood(rows, out[idx])
+        return out, ll

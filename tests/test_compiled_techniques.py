@@ -254,10 +254,187 @@ def test_initialising_run_is_reproducible_and_split_independent(short_episode: E
     assert_same(a, c)
 
 
-def test_factory_compiles_the_initialisation_but_not_the_resets() -> None:
+def test_factory_compiles_resetting_where_the_kernel_can_invert() -> None:
+    """The initialisation with any model; the per-update resets with the pylon models (their
+    kernel inverts the reading), not with range-bearing (numpy path, or a clear error)."""
+    from models.odometry import UnicycleOdometry
+    from models.range_bearing import RangeBearingMeasurement
+
     init = {"resetting": Resetting(init_fraction=1.0), "start": "unknown"}
     assert isinstance(make_pf(100, "auto", **init), CompiledParticleFilter)
     resets = {"resetting": Resetting(reset=True), "start": "unknown"}
-    assert isinstance(make_pf(100, "auto", **resets), ParticleFilter)
+    assert isinstance(make_pf(100, "auto", **resets), CompiledParticleFilter)
+    rb = {
+        "motion": UnicycleOdometry(),
+        "measurement": RangeBearingMeasurement(landmarks=((4.0, 0.0), (0.0, 5.0))),
+        "num_particles": 100,
+        "resetting": Resetting(reset=True),
+    }
+    assert isinstance(make_particle_filter(compiled="auto", **rb), ParticleFilter)
     with pytest.raises(EstimationError, match=r"pf\.resetting\.reset"):
-        make_pf(100, True, **resets)
+        make_particle_filter(compiled=True, **rb)
+    init_rb = {**rb, "resetting": Resetting(init_fraction=1.0)}
+    assert isinstance(make_particle_filter(compiled="auto", **init_rb), CompiledParticleFilter)
+
+
+# -- resetting: the per-update resets ---------------------------------------------------------
+
+TRUTH = np.array([[1.0, -1.0, 0.2, 0.0]])
+
+
+def _lidar_pf(resetting: Resetting, compiled: bool | str = True, n: int = 500) -> Any:
+    motion = SpeedStateMotion(sigma_speed=0.1, sigma_pos=0.01)
+    meas = LidarFrameMeasurement(landmark=(0.0, 5.0), sigma=0.02, state_space=motion.state_space)
+    return make_particle_filter(
+        motion=motion, measurement=meas, num_particles=n, compiled=compiled, resetting=resetting
+    )
+
+
+@pytest.mark.parametrize("offset", [0.0, 1.0])
+def test_compiled_reset_fires_only_on_an_inconsistent_cloud(offset: float) -> None:
+    """As tests/test_resetting.py on the compiled path: a cloud at the truth (2 cm spread)
+    never resets in 50 readings; the same cloud 1 m off resets at the first reading, and
+    afterwards the estimate is back within 10 cm."""
+    pf = _lidar_pf(Resetting(reset=True, reset_fraction=0.1, threshold=20.0))
+    assert isinstance(pf, CompiledParticleFilter)
+    rng = np.random.default_rng(3)
+    pf.reset(Prior(kind="known", pose=TRUTH[0, :3]), rng)
+    pf.set_belief(
+        TRUTH + np.array([offset, 0, 0, 0]) + 0.02 * rng.standard_normal((500, 4)) * [1, 1, 0, 0],
+        np.zeros(500),
+    )
+    flags = []
+    for _ in range(50):
+        z = pf.measurement.predict(TRUTH, None) + 0.02 * rng.standard_normal((1, 2))
+        out = pf.step(0.0, np.array([0.2, 0, 0]), z)
+        flags.append(out.recovered)
+    if offset == 0.0:
+        assert not any(flags)
+    else:
+        assert flags[0]
+        assert np.hypot(*(out.mean[:2] - TRUTH[0, :2])) < 0.1
+
+
+def test_reset_trigger_is_the_numpy_averaged_trigger() -> None:
+    """The kernel's trigger fed the same gaps as :class:`Resetting` (per-step threshold, the
+    averaged trigger with its plain-mean start and restarts) gives the same decisions and
+    averages at every reading."""
+    from estimators.compiled import techniques
+
+    rng = np.random.default_rng(5)
+    gaps = np.concatenate(
+        [2 + rng.standard_normal(120), 8 + rng.standard_normal(30), [np.nan, 45.0, -np.inf]]
+    )
+    gaps = np.concatenate([gaps, 2 + rng.standard_normal(60)])
+    rst = Resetting(reset=True, threshold=40.0, average_drop=3.0, alpha_fast=0.2)
+    rst.start(False)
+    avg = np.array([np.nan, np.nan, 0.0])
+    fired = []
+    for g in gaps:
+        if g > rst.threshold:
+            numpy_fires = True
+            rst._fast = rst._slow
+        else:
+            numpy_fires = rst._drifting(float(g))
+        kernel_fires = techniques.reset_trigger(float(g), 40.0, 3.0, 0.2, 0.01, avg)
+        assert kernel_fires == numpy_fires
+        np.testing.assert_allclose(avg[:2], [rst._fast, rst._slow], rtol=1e-12, equal_nan=True)
+        assert avg[2] == rst._count
+        fired.append(kernel_fires)
+    assert any(fired[120:150]) and fired[151] and not any(fired[:120])
+
+
+def test_pylon_invert_kernel_is_the_models_invert() -> None:
+    """The invert kernel fed the same normals as the models' ``invert`` (both pylon models)."""
+    from estimators.compiled import step as engine
+    from models.kernels import seed
+    from models.measurement import SeedPylonMeasurement
+
+    rng = np.random.default_rng(2)
+    states = np.column_stack([rng.normal(size=(50, 2)), rng.uniform(-3, 3, 50), np.ones(50)])
+    row = np.array([0.3, 5.2])
+    motion = SpeedStateMotion()
+    for model in (
+        LidarFrameMeasurement(landmark=(0.0, 5.0), sigma=0.02, state_space=motion.state_space),
+        SeedPylonMeasurement(landmark=(1.0, 4.0), sigma=0.05, state_space=motion.state_space),
+    ):
+        e = rng.standard_normal((50, 2))
+
+        class Fixed:
+            def __init__(self, normals: np.ndarray) -> None:
+                self.normals = normals
+
+            def standard_normal(self, size: tuple[int, int]) -> np.ndarray:
+                return self.normals
+
+        want = model.invert(row[None, :], states, Fixed(e))  # type: ignore[arg-type]
+        geo = engine.geometry(4, (0, 1, 2), (2,))
+        t = np.vstack([states.T, np.cos(states[:, 2]), np.sin(states[:, 2])])
+        rec = model.measurement_kernel().model
+        for j in range(50):
+            seed.pylon_invert(rec, row, t, j, e[j, 0], e[j, 1])
+        np.testing.assert_allclose(t[: geo.d].T, want, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_resets_recover_a_kidnapped_robot() -> None:
+    """The speed_lidar preset's PF without the proposal (which has no kernel) on the compiled
+    path, kidnapped by 3 m at step 600 of a simulated run: back under 0.2 m within 10 steps on
+    3 seeds (measured: at most 0.16 m over steps 610-700), its ATE before the kidnap that of a
+    normal run (measured 0.07-0.08 m)."""
+    from eval import metrics
+    from eval.robustness import run_metrics
+
+    for seed in range(3):
+        m = run_metrics(
+            [
+                "experiment=speed_lidar",
+                "estimator=pf",
+                "pf.proposal.enabled=false",
+                "estimator.compiled=true",
+                "dataset=sim",
+                "dataset.kidnap_step=600",
+                "dataset.kidnap_offset=[3.0,0.0]",
+                f"seed={seed}",
+            ],
+            keep_steps=True,
+        )
+        err = m["_steps"]["ate_error"].to_numpy()
+        assert metrics.rmse(err[:600]) < 0.15
+        assert np.all(err[610:700] < 0.2)
+        assert m["recoveries"] >= 1
+
+
+def test_resetting_run_same_seed_same_run_whatever_the_threads_or_calls(
+    short_episode: Episode, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A 1 cm likelihood from an unknown start with resets on (a 3-nat threshold, so they
+    fire): the same run with 1 or all threads, serial or parallel kernels, whole episode or
+    step by step."""
+    n = engine.PARALLEL_MIN + 3000
+
+    def go(whole: bool = True, seed: int = 5) -> FilterResult:
+        return run(  # type: ignore[no-any-return]
+            short_episode,
+            n,
+            seed,
+            whole=whole,
+            steps=30,
+            sigma=0.01,
+            resetting=Resetting(reset=True, threshold=3.0, average_drop=3.0),
+            regularisation=Regularisation(),
+        )
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = go()
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = go()
+    finally:
+        numba.set_num_threads(before)
+    assert one.recovered.sum() >= 1
+    assert_same(one, many)
+    assert_same(go(whole=False), one)
+    monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
+    assert_same(go(), one)
+    assert not np.array_equal(go(seed=6).means, one.means)

@@ -16,11 +16,13 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   augmented-MCL injection is tracked by the kernel, which returns at each step that injects;
 * of the robustness techniques of the ``pf`` block (:func:`compiled_technique`),
   regularisation (without ``shrink``) runs in the kernel
-  (:mod:`~estimators.compiled.techniques`), and resetting's initialisation from the first
+  (:mod:`~estimators.compiled.techniques`); resetting's initialisation from the first
   measurement after an unknown start runs that one step on the numpy path's code between
-  compiled calls; resetting's per-update resets (``reset``), tempering, KLD-sampling and the
-  linearised proposal have no kernels, and a filter that uses one of them runs on the numpy
-  path.
+  compiled calls, and its per-update test runs in the kernel for measurement models with an
+  ``invert`` kernel (the pylon models), the rare step where it fires finishing on the numpy
+  path's code. Tempering, KLD-sampling, the linearised proposal (and resets with a model
+  without an invert kernel) have no kernels: a filter that uses one of them runs on the
+  numpy path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
 one-line error naming the part without a kernel), ``False`` is numpy. The two paths draw
@@ -40,7 +42,7 @@ import functools
 from typing import Any
 
 from estimators import extraction, resampling
-from estimators.compiled.filter import CompiledParticleFilter
+from estimators.compiled.filter import CompiledParticleFilter, reset_kernel
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
@@ -117,14 +119,17 @@ def compiled_support(
     return None
 
 
-def compiled_technique(name: str, value: Any) -> bool:
+def compiled_technique(name: str, value: Any, measurement: Any = None) -> bool:
     """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
-    compiled engine: regularisation without ``shrink``; resetting's initialisation from the
-    first measurement (without per-update resets)."""
+    compiled engine: regularisation without ``shrink``; resetting (its initialisation from the
+    first measurement with any measurement model, its per-update resets with a measurement
+    model whose kernel can invert the measurement: the pylon models)."""
     if name == "regularisation":
         return isinstance(value, Regularisation) and not value.shrink
     if name == "resetting":
-        return isinstance(value, Resetting) and not value.reset
+        if not isinstance(value, Resetting):
+            return False
+        return not value.reset or reset_kernel(measurement)
     return False
 
 
@@ -179,7 +184,7 @@ def make_particle_filter(
         for name, value in techniques.items()
         if value is not None
         and not (name == "resetting" and inert_reset)
-        and not compiled_technique(name, value)
+        and not compiled_technique(name, value, measurement)
     ]
     reason = None
     if compiled is not False:

@@ -61,6 +61,34 @@ def motion_sample(
     raise NotImplementedError("called from compiled code only")
 
 
+def has_invert(measurement: Any) -> bool:
+    """Whether the measurement record has an ``invert`` kernel (resetting's resets)."""
+    entry = table.MEASUREMENT.get(type(measurement))
+    return entry is not None and entry.invert is not None
+
+
+def row_invert(rec: Any, row: Any, T: Any, j: Any, e0: Any, e1: Any) -> None:
+    """The measurement record's ``invert`` of state ``j`` (a no-op for a record without one,
+    which the filter never runs with resets)."""
+    raise NotImplementedError("called from compiled code only")
+
+
+@overload(row_invert)
+def _row_invert(rec, row, T, j, e0, e1):
+    fn = _entry("measurement", rec).invert
+    if fn is None:
+
+        def none(rec, row, T, j, e0, e1):
+            return None
+
+        return none
+
+    def impl(rec, row, T, j, e0, e1):
+        fn(rec, row, T, j, e0, e1)
+
+    return impl
+
+
 def row_loglik(lik: Any, rec: Any, row: Any, P: Any, lo: Any, m: Any, out: Any) -> None:
     """``out[j] = log p(row | particle lo + j)`` under the likelihood ``lik`` of ``rec``."""
     raise NotImplementedError("called from compiled code only")

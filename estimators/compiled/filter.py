@@ -89,6 +89,19 @@ class Plan(NamedTuple):
     candidates: int
 
 
+def reset_kernel(measurement: Any) -> bool:
+    """Whether the measurement model's kernel can draw resetting's states (an ``invert``
+    kernel in :mod:`models.kernels.table`; imports numba)."""
+    if not isinstance(measurement, CompilableMeasurement):
+        return False
+    qk = measurement.measurement_kernel()
+    if qk is None:
+        return False
+    from estimators.compiled import dispatch
+
+    return dispatch.has_invert(qk.model)
+
+
 def _plan(
     motion: MotionModel, measurement: MeasurementModel, resampler: Any, extractor: Any
 ) -> Plan:
@@ -126,8 +139,9 @@ class CompiledParticleFilter:
     (without ``shrink``) roughens the survivors of each resampling in the kernel
     (:mod:`estimators.compiled.techniques`). ``resetting``'s initialisation from the first
     measurement after an unknown start runs that one step on the numpy path's code
-    (:meth:`_numpy_step`) between compiled calls; its per-update resets (``reset=True``)
-    have no kernel.
+    (:meth:`_numpy_step`) between compiled calls; its per-update test (``reset=True``) runs
+    in the kernel, which returns before the update of a step where it fires, and the reset and
+    the rest of that step run on the numpy path's code (:meth:`_reset_step`).
     """
 
     motion: MotionModel
@@ -155,8 +169,11 @@ class CompiledParticleFilter:
                 )
             reg.inflate(np.eye(self.state_space.dim), 1, self.state_space)  # checks dims
         rst = self.resetting
-        if rst is not None and rst.reset:
-            raise EstimationError("compiled=true: no compiled kernel for pf.resetting.reset")
+        if rst is not None and rst.reset and not reset_kernel(self.measurement):
+            raise EstimationError(
+                "compiled=true: no compiled kernel for pf.resetting.reset with "
+                f"{type(self.measurement).__name__}"
+            )
         if rst is not None and rst.active and not can_invert(self.measurement):
             raise EstimationError(
                 f"resetting needs a measurement model that can invert its measurement; "
@@ -240,6 +257,10 @@ class CompiledParticleFilter:
         tag = step.record_tag(plan.motion, plan.measurement, plan.likelihood)
         return step.episode(self.variant, tag)
 
+    def _probe(self) -> int:
+        rst = self.resetting
+        return rst.probe if rst is not None and rst.reset else 1
+
     def _geometry(self, step: Any) -> Any:
         ss = self.state_space
         return step.geometry(ss.dim, ss.pose_indices, ss.angle_indices)
@@ -261,6 +282,8 @@ class CompiledParticleFilter:
         d = self.state_space.dim
         dims = list(range(d)) if reg is None or reg.dims is None else list(reg.dims)
         reg_h = 0.0 if reg is None else reg.bandwidth(self.num_particles, len(dims))
+        rst = self.resetting
+        reset = rst is not None and rst.reset
         return step.Settings(
             resampler=resample.RESAMPLER_CODES[plan.resampler],
             threshold=0.0 if self.resample_threshold is None else float(self.resample_threshold),
@@ -273,6 +296,12 @@ class CompiledParticleFilter:
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
             reg_h=float(reg_h),
             reg_dims=np.array(dims, dtype=np.int64),
+            reset=reset,
+            reset_threshold=float(rst.threshold) if rst is not None else 0.0,
+            heading_std=float(rst.heading_std) if rst is not None else 0.0,
+            average_drop=float(rst.average_drop or 0.0) if rst is not None else 0.0,
+            reset_alpha_fast=float(rst.alpha_fast) if rst is not None else 0.0,
+            reset_alpha_slow=float(rst.alpha_slow) if rst is not None else 0.0,
         )
 
     # -- the belief -----------------------------------------------------------------------------
@@ -350,7 +379,7 @@ class CompiledParticleFilter:
             streams=streams.new_streams(rng, streams.n_chunks(n) + 1),
             ref=self.state_space.weighted_mean(particles, np.full(n, 1.0 / n)),
             avg=np.full(2, np.nan),
-            scratch=step.scratch(n, self._geometry(step)),
+            scratch=step.scratch(n, self._geometry(step), self._probe()),
         )
         self._write_particles(particles)
 
@@ -485,20 +514,32 @@ class CompiledParticleFilter:
                 inputs, out, k, k1, s.uniform, float(s.lw_off),
             )  # fmt: skip
             k_next = int(k_next)
-            last = k_next - 1
-            flags = int(out.flags[last])
-            if flags & step.FLAG_RECOVERED:
-                self._last_rows = raw_rows[last]
-                self._after_degenerate()
-            if flags & step.FLAG_INJECT:
-                recovered[last] = self._inject(out.means[last])
-            step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
-            prep = 0.0
-            if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
-                snapshots[last] = self.snapshot()
-            if progress is not None:
-                for j in range(k, k_next):
-                    progress(j)
+            if k_next > k:
+                last = k_next - 1
+                flags = int(out.flags[last])
+                if flags & step.FLAG_RECOVERED:
+                    self._last_rows = raw_rows[last]
+                    self._after_degenerate()
+                if flags & step.FLAG_INJECT:
+                    recovered[last] = self._inject(out.means[last])
+                step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
+                t0 = time.perf_counter()
+                prep = 0.0
+                if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
+                    snapshots[last] = self.snapshot()
+                if progress is not None:
+                    for j in range(k, k_next):
+                        progress(j)
+            if k_next < k1 and out.flags[k_next] & step.FLAG_RESET:
+                # Resetting's test fired before this step's update: finish it on numpy.
+                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out)
+                step_time[k_next] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k_next % snapshot_every == 0 or k_next == n_steps - 1):
+                    snapshots[k_next] = self.snapshot()
+                if progress is not None:
+                    progress(k_next)
+                k_next += 1
             k = k_next
         flags_all = out.flags
         return EpisodeArrays(
@@ -545,15 +586,32 @@ class CompiledParticleFilter:
         self, k: int, dt: float, control: FloatArray, rows: FloatArray, out: Any
     ) -> bool:
         """Step ``k`` by :meth:`estimators.particle_filter.ParticleFilter.step` on this
-        filter's belief and generator (outputs into ``out``); then this filter's own
-        recovery, as after a compiled step. Returns whether augmented MCL injected."""
-        from estimators.compiled import step as engine
-
+        filter's belief and generator (outputs into ``out``; see :meth:`_adopt`)."""
         twin = self._numpy_twin()
         particles, lw = self.belief()
         twin._rng = self._rng
         twin._particles, twin._log_weights = particles, lw
-        o = twin.step(dt, control, rows)
+        return self._adopt(k, twin, twin.step(dt, control, rows), rows, out)
+
+    def _reset_step(self, k: int, rows: FloatArray, out: Any) -> bool:
+        """Step ``k`` after resetting's test fired in the kernel (the particles are moved, the
+        weights the prior ones): the reset (:meth:`estimators.resetting.Resetting.replace`) and
+        the rest of the step on the numpy path's code, from the run's generator."""
+        rst = self.resetting
+        assert rst is not None
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        ll = self.measurement.log_likelihood(rows, particles)
+        new, ll = rst.replace(particles, ll, rows, self.measurement, self.state_space, self._rng)
+        twin._particles, twin._log_weights = new, lw
+        return self._adopt(k, twin, twin._update(ll, rows, True), rows, out)
+
+    def _adopt(self, k: int, twin: Any, o: StepOutput, rows: FloatArray, out: Any) -> bool:
+        """Take the belief and the outputs of step ``k`` the numpy ``twin`` ran; then this
+        filter's recovery, as after a compiled step. Returns whether augmented MCL injected."""
+        from estimators.compiled import step as engine
+
         self.set_belief(twin._particles, twin._log_weights)
         out.means[k] = o.mean
         out.covs[k] = o.cov

@@ -52,7 +52,12 @@ from estimators.compiled import resample as rs
 from estimators.compiled import subtractive
 from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
-from estimators.compiled.techniques import jitter_chunk, regularise_resampled
+from estimators.compiled.techniques import (
+    jitter_chunk,
+    regularise_resampled,
+    reset_probe,
+    reset_trigger,
+)
 from models.kernels.common import INV_TWO_PI, PI, TWO_PI
 from models.kernels.table import STEP_VALUES
 from models.kernels.vmath import KERNEL_FASTMATH, vexp, vsincos
@@ -90,6 +95,8 @@ EXTRACTORS: dict[str, type] = {"max_weight": MaxWeight, "mean": Mean, "subtracti
 
 # Step flags (Outputs.flags).
 FLAG_RESAMPLED, FLAG_UPDATED, FLAG_RECOVERED, FLAG_INJECT = 1, 2, 4, 8
+#: Resetting's test fired: the kernel returned after the step's first pass, before its update.
+FLAG_RESET = 16
 
 # Chunk sums, by column: the chunk's largest candidate log-weight, the sum of its weights
 # relative to that maximum and of their squares, 1 if the chunk has a finite weight (its
@@ -151,6 +158,12 @@ class Settings(NamedTuple):
     min_drop: float  #: nats
     reg_h: float  #: regularisation's bandwidth h (0: off; estimators.compiled.techniques)
     reg_dims: np.ndarray  #: (k,) int64 state dimensions the kernel jitters
+    reset: bool  #: resetting's per-update test (estimators.compiled.techniques)
+    reset_threshold: float  #: nats
+    heading_std: float  #: rad
+    average_drop: float  #: nats; <= 0: the per-step threshold only
+    reset_alpha_fast: float
+    reset_alpha_slow: float
 
 
 class Inputs(NamedTuple):
@@ -389,13 +402,15 @@ class Scratch(NamedTuple):
     sv: np.ndarray  #: (STEP_VALUES,) the motion kernel's per-step values
     root: np.ndarray  #: (d, d) regularisation's kernel root h D (its leading k x k block)
     rooted: np.ndarray  #: (1,) int64: 1 while resampled survivors wait for their jitter
+    probe: np.ndarray  #: (d + 2, probe) resetting's probe states
+    reset_avg: np.ndarray  #: (3,) resetting's short- and long-term averages, their count
     er: np.ndarray  #: (d,) E[r]
     dl: np.ndarray  #: (d,) mean - ref (wrapped for angles)
     mean: np.ndarray  #: (d,) the weighted mean
 
 
-def scratch(n: int, geo: Geometry) -> Scratch:
-    """The :class:`Scratch` of ``n`` particles."""
+def scratch(n: int, geo: Geometry, probe: int = 1) -> Scratch:
+    """The :class:`Scratch` of ``n`` particles (and ``probe`` probe states)."""
     chunks = (n + CHUNK - 1) // CHUNK
     return Scratch(
         lc=np.empty(n),
@@ -410,6 +425,8 @@ def scratch(n: int, geo: Geometry) -> Scratch:
         sv=np.zeros(STEP_VALUES),
         root=np.zeros((geo.d, geo.d)),
         rooted=np.zeros(1, dtype=np.int64),
+        probe=np.zeros((geo.d + 2, probe)),
+        reset_avg=np.array([np.nan, np.nan, 0.0]),
         er=np.empty(geo.d),
         dl=np.empty(geo.d),
         mean=np.empty(geo.d),
@@ -586,6 +603,22 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
     return flags, uniform_lw, lw_off
 
 
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _cloud_fit(sums, chunks):
+    """``log sum w p(z | x)`` of the step's candidate weights, from the chunk sums."""
+    m_all = -np.inf
+    for c in range(chunks):
+        if sums[c, COL_MAX] > m_all:
+            m_all = sums[c, COL_MAX]
+    if not (m_all > -np.inf and m_all < np.inf):
+        return m_all
+    total = 0.0
+    for c in range(chunks):
+        if sums[c, COL_MAX] > -np.inf:
+            total += math.exp(sums[c, COL_MAX] - m_all) * sums[c, COL_TOTAL]
+    return m_all + math.log(total)
+
+
 def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_lw, lw_off):
     """Steps ``k0 .. k1-1`` (see the module docstring): per step the motion kernel's
     ``prepare``, pass 1 (:func:`predict_weigh`, the only part specialised for the models) and
@@ -596,7 +629,9 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
     ``uniform_lw``). On a degenerate step (every candidate log-weight -inf/NaN) the update is
     dropped: the weights stay as they were and the step is flagged recovered; with
     ``cfg.stop_on_degenerate`` the kernel returns after that step so the caller can run a
-    recovery hook before resuming. It also returns after a step flagged ``FLAG_INJECT``.
+    recovery hook before resuming. It also returns after a step flagged ``FLAG_INJECT``, and
+    before the update of a step where resetting's test fires (``FLAG_RESET``; the returned
+    step is that one, its particles moved, its weights the prior ones).
     """
     P = buf.P
     Q = buf.Q
@@ -617,6 +652,19 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
             pending and w.rooted[0] != 0, cfg.reg_dims, w.root,
         )  # fmt: skip
         w.rooted[0] = 0
+        if cfg.reset and rows.shape[0] > 0:
+            n = P.shape[1]
+            chunks = (n + CHUNK - 1) // CHUNK
+            gap = reset_probe(
+                lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off,
+                _cloud_fit(w.sums, chunks), buf.streams[chunks], w.wsub, w.probe,
+            )  # fmt: skip
+            if reset_trigger(
+                gap, cfg.reset_threshold, cfg.average_drop, cfg.reset_alpha_fast,
+                cfg.reset_alpha_slow, w.reset_avg,
+            ):  # fmt: skip
+                out.flags[k] = FLAG_RESET
+                return k, P, Q, lw, cand, uniform_lw, lw_off
         flags, uniform_lw, lw_off = FINISH(
             geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
             uniform_lw, lw_off,

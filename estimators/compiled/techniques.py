@@ -12,6 +12,17 @@ first pass, or at the end of a compiled call. The normals ``eps`` come from the 
 stream, drawn before the chunk's motion draws, ``len(dims)`` per particle in particle order,
 so a run is the same whether or not a compiled call ends between the resampling and the next
 motion step, and with any number of threads.
+
+Resetting's per-update test (:mod:`estimators.resetting`, ``reset=True``): after the first
+pass of a step with measurement rows, :func:`reset_probe` draws ``probe`` templates from the
+moved cloud by the prior weights, spreads their headings by ``heading_std``, moves each to a
+pose consistent with one of the rows (the measurement record's ``invert`` kernel), and
+compares ``log mean p(z | probe)`` with the cloud's ``log sum w p(z | x)`` (from the chunk
+sums); :func:`reset_trigger` applies the per-step threshold and the averaged trigger
+(``average_drop``) to that gap exactly as :meth:`estimators.resetting.Resetting._drifting`,
+its averages kept in a small array. The draws come from the engine's extra stream. When
+the test fires the kernel returns before the update, and the filter replaces particles and
+finishes that step on the numpy path's code.
 """
 
 from __future__ import annotations
@@ -20,9 +31,12 @@ import math
 
 import numpy as np
 
+from estimators.compiled.dispatch import row_invert, row_loglik
 from estimators.compiled.streams import draw_chunk
 from models.kernels.common import kernel, wrap_floor
 from models.kernels.vmath import vsincos
+
+LOG_TINY = float(np.log(np.finfo(float).tiny))
 
 
 @kernel
@@ -88,3 +102,94 @@ def regularise_resampled(cov, dims, h, root, rooted):
     for i in range(k):
         for j in range(k):
             cov[dims[i], dims[j]] *= f
+
+
+@kernel
+def reset_trigger(gap, threshold, average_drop, alpha_fast, alpha_slow, avg):
+    """Whether the probe's advantage ``gap`` (nats) resets the cloud: above ``threshold``, or
+    the averaged trigger (``average_drop > 0``) of
+    :meth:`estimators.resetting.Resetting._drifting`, with ``avg`` = (short-term average,
+    long-term average, count of gaps in them) updated in place."""
+    if gap > threshold:
+        avg[0] = avg[1]
+        return True
+    if average_drop <= 0.0 or not (gap > -np.inf and gap < np.inf):
+        return False
+    avg[2] += 1.0
+    count = avg[2]
+    if count == 1.0:
+        avg[0] = gap
+        avg[1] = gap
+        return False
+    fast = avg[0] + max(alpha_fast, 1.0 / count) * (gap - avg[0])
+    slow = avg[1] + max(alpha_slow, 1.0 / count) * (gap - avg[1])
+    if fast - slow > average_drop:
+        avg[0] = avg[1]
+        return True
+    avg[0] = fast
+    avg[1] = slow
+    return False
+
+
+@kernel
+def reset_probe(lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, cloud_fit, st, cum, T):
+    """The probe's advantage ``log mean p(rows | probe) - cloud_fit`` (nats): ``probe``
+    templates drawn from the particles ``P`` by the prior weights (``lw``, normalised as the
+    engine keeps them), headings spread by ``heading_std``, each inverted from one of the
+    rows (chosen at random) into the probe states ``T`` (``(d + 2, probe)``). Draws from the
+    stream ``st``; ``cum`` is ``(N,)`` scratch."""
+    n = P.shape[1]
+    rows_n = P.shape[0]
+    probe = T.shape[1]
+    k_rows = rows.shape[0]
+    U = np.empty((2, probe))
+    Z = np.empty((3, probe))
+    draw_chunk(st, probe, U, Z)
+    if not uniform_lw:
+        acc = 0.0
+        for i in range(n):
+            v = lw[i] - lw_off
+            acc += math.exp(v if v > LOG_TINY else LOG_TINY)
+            cum[i] = acc
+    for j in range(probe):
+        u = U[0, j]
+        if uniform_lw:
+            src = min(int(u * n), n - 1)
+        else:
+            target = u * cum[n - 1]
+            lo = 0
+            hi = n
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                if cum[mid] <= target:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            src = min(lo, n - 1)
+        for r in range(rows_n):
+            T[r, j] = P[r, src]
+        if cfg.heading_std > 0.0:
+            yaw = wrap_floor(T[geo.iyaw, j] + cfg.heading_std * Z[0, j])
+            T[geo.iyaw, j] = yaw
+            sn, cs = vsincos(yaw)
+            T[geo.isin, j] = sn
+            T[geo.icos, j] = cs
+        ri = min(int(U[1, j] * k_rows), k_rows - 1) if k_rows > 1 else 0
+        row_invert(qrec, rows[ri], T, j, Z[1, j], Z[2, j])
+    ll = np.zeros(probe)
+    tmp = np.empty(probe)
+    for r in range(k_rows):
+        row_loglik(lrec, qrec, rows[r], T, 0, probe, tmp)
+        for j in range(probe):
+            ll[j] += tmp[j]
+    m = -np.inf
+    for j in range(probe):
+        if ll[j] > m:
+            m = ll[j]
+    if not (m > -np.inf and m < np.inf):
+        return m - cloud_fit
+    s = 0.0
+    for j in range(probe):
+        if ll[j] > -np.inf:
+            s += math.exp(ll[j] - m)
+    return m + math.log(s) - math.log(probe) - cloud_fit

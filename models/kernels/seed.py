@@ -92,3 +92,25 @@ def pylon_loglik(rec, row, P, lo, m, out):
     norm = rec.log_norm
     for j in range(m):
         out[j] = norm - 0.5 * out[j]
+
+
+@kernel
+def pylon_invert(rec, row, T, j, e0, e1):
+    """Resetting's draw (:meth:`models.measurement.SeedPylonMeasurement.invert`): state ``j``
+    of ``T`` put at ``landmark - R(yaw) reading`` with the reading's noise ``sigma (e0, e1)``
+    (in the lidar frame for the lidar-frame model, else in the global frame), given its yaw
+    (its cosine and sine rows)."""
+    c = T[rec.icos, j]
+    s = T[rec.isin, j]
+    lx = row[0]
+    ly = row[1]
+    if rec.lidar_frame:
+        lx += rec.sigma * e0
+        ly += rec.sigma * e1
+    ox = lx * s + ly * c
+    oy = -lx * c + ly * s
+    if not rec.lidar_frame:
+        ox += rec.sigma * e0
+        oy += rec.sigma * e1
+    T[rec.ix, j] = rec.lm_x - ox
+    T[rec.iy, j] = rec.lm_y - oy

@@ -18,7 +18,10 @@ Kernel signatures (``m`` particles of a chunk; rows as in :mod:`models.kernels.r
   rows written; ``U`` ``(uniforms, m)`` and ``Z`` ``(normals, m)`` are the chunk's draws;
 * measurement ``loglik(rec, row, P, lo, m, out)``: ``out[j] = log p(row | P[:, lo + j])``;
 * measurement ``d2(rec, row, P, lo, m, out)``: the squared Mahalanobis distance of the row
-  (what the Student-t likelihood needs; ``None`` if the model has none).
+  (what the Student-t likelihood needs; ``None`` if the model has none);
+* measurement ``invert(rec, row, T, j, e0, e1)``: state ``j`` of ``T`` moved to a pose
+  consistent with the row, given its yaw, with the row's noise from the standard normals
+  ``e0, e1`` (what resetting's per-update resets need; ``None`` if the model has none).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ class MeasurementEntry(NamedTuple):
 
     loglik: Callable[..., Any]
     d2: Callable[..., Any] | None
+    invert: Callable[..., Any] | None = None
 
 
 MOTION: dict[type, MotionEntry] = {
@@ -67,7 +71,7 @@ MOTION: dict[type, MotionEntry] = {
 }
 
 MEASUREMENT: dict[type, MeasurementEntry] = {
-    records.PylonRecord: MeasurementEntry(seed.pylon_loglik, seed.pylon_d2),
+    records.PylonRecord: MeasurementEntry(seed.pylon_loglik, seed.pylon_d2, seed.pylon_invert),
     records.RangeBearingRecord: MeasurementEntry(
         range_bearing.range_bearing_loglik, range_bearing.range_bearing_d2
     ),
@@ -92,8 +96,12 @@ def register_motion(
 
 
 def register_measurement(
-    record: type, *, loglik: Callable[..., Any], d2: Callable[..., Any] | None = None
+    record: type,
+    *,
+    loglik: Callable[..., Any],
+    d2: Callable[..., Any] | None = None,
+    invert: Callable[..., Any] | None = None,
 ) -> None:
-    """Make the engine run ``loglik`` (and ``d2`` for a Student-t likelihood) for measurement
-    records of type ``record``."""
-    MEASUREMENT[record] = MeasurementEntry(loglik, d2)
+    """Make the engine run ``loglik`` (``d2`` for a Student-t likelihood, ``invert`` for
+    resetting's per-update resets) for measurement records of type ``record``."""
+    MEASUREMENT[record] = MeasurementEntry(loglik, d2, invert)
