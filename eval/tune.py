@@ -19,8 +19,9 @@ For each estimator it
    is partly luck (the best of many means over a few seeds), so its ``top`` best trials re-run
    on ``recheck`` fresh training seeds and the best there is chosen;
 3. **adopts** the choice only if it beats the defaults on the searched training data (a
-   stochastic filter: on ``recheck`` further fresh seeds, neither searched nor used to choose)
-   and on the held-back training data (at the same seeds), else keeps the defaults, and writes
+   stochastic filter: on ``recheck`` further fresh seeds, neither searched nor used to choose,
+   by more than ``margin`` standard errors) and on the held-back training data (at the same
+   seeds), else keeps the defaults, and writes
    the result as a preset, ``OUT/presets/experiment/tuned_<estimator>.yaml``, that reruns with
    ``python -m eval --config-dir OUT/presets experiment=tuned_<estimator> ...``;
 4. runs the defaults and the tuned configuration on every **held-out** dataset (``test``) and
@@ -41,6 +42,8 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
 * ``seeds=0,1,2,3`` (filter seeds per training run), ``test_seeds=range(0,10)``;
 * ``trials=20``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
 * ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
+* ``margin=2`` (a stochastic filter's check: the mean gain over the paired runs must exceed this
+  many standard errors of it);
 * ``holdback=N`` (the last N training datasets are held back; default 1 with three or more);
 * ``jobs=1`` (processes: trials at a time, and the runs outside the search in worker processes);
 * ``markdown=FILE``: also write a results page (command, machine, tables) for docs/results/;
@@ -91,6 +94,7 @@ OWN_KEYS = (
     "jobs",
     "markdown",
     "holdback",
+    "margin",
 )
 #: Which dataset key a bare ``train=``/``test=`` value sets, per dataset.
 DATASET_KEYS = {"mrclam": "robot", "sim": "seed", "csv": "path", "e205": "path"}
@@ -118,6 +122,7 @@ class TuneArgs:
     jobs: int = 1
     markdown: Path | None = None
     holdback: int | None = None
+    margin: float = 2.0
     overrides: list[str] = field(default_factory=list)
     argv: list[str] = field(default_factory=list)
 
@@ -204,6 +209,13 @@ def parse_args(argv: Sequence[str]) -> TuneArgs:
             setattr(a, name, value)
     if own.get("markdown"):
         a.markdown = Path(own["markdown"])
+    if "margin" in own:
+        try:
+            a.margin = float(own["margin"])
+        except ValueError as exc:
+            raise TuneError(f"margin must be a number >= 0, got {own['margin']!r}") from exc
+        if not (a.margin >= 0 and math.isfinite(a.margin)):
+            raise TuneError(f"margin must be a number >= 0, got {own['margin']!r}")
     if "holdback" in own:
         a.holdback = _ints(own["holdback"], "holdback")[0]
         if a.holdback >= len(a.train):
@@ -494,6 +506,30 @@ class Selection:
     held_default: float = math.nan
     held_chosen: float = math.nan
     held_rows: list[dict[str, Any]] = field(default_factory=list)
+    margin: float = 0.0
+    accept_gain_se: float = math.nan
+    held_gain_se: float = math.nan
+
+
+def paired_gain(rows: list[dict[str, Any]]) -> tuple[float, float]:
+    """The mean gain ``default - chosen`` over paired rows and its standard error (NaN with
+    fewer than two rows)."""
+    diffs = [float(r["default"]) - float(r["chosen"]) for r in rows]
+    if not diffs:
+        return math.nan, math.nan
+    mean = sum(diffs) / len(diffs)
+    if len(diffs) < 2:
+        return mean, math.nan
+    var = sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1)
+    return mean, math.sqrt(var / len(diffs))
+
+
+def beats(rows: list[dict[str, Any]], margin: float) -> bool:
+    """Whether the chosen values beat the defaults over the paired runs of a stochastic
+    filter: a positive mean gain, larger than ``margin`` standard errors of it (seed noise
+    alone rarely gives a gain of two standard errors; ``margin=0``: any positive gain)."""
+    gain, se = paired_gain(rows)
+    return gain > 0 and not (math.isfinite(se) and gain <= margin * se)
 
 
 def _with(cfg: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
@@ -552,6 +588,7 @@ def select(
     recheck: int,
     held: list[dict[str, Any]] | None = None,
     pool: Workers | None = None,
+    margin: float = 0.0,
 ) -> Selection:
     """Choose the tuned values among the search's trials, and decide whether to adopt them.
 
@@ -559,9 +596,10 @@ def select(
     it. A stochastic filter's search score is a mean over a few seeds, so the best of many
     trials is partly the luckiest; its ``top`` best trials are re-run on ``recheck`` fresh
     seeds and the best there is chosen. The chosen values are then compared with the defaults
-    on another ``recheck`` fresh seeds, on ``train`` and on ``held``, and adopted only if their
-    mean is lower on both. A deterministic filter's scores are exact: its best trial is adopted
-    if it beats the defaults on ``train`` (its search score) and on ``held``."""
+    on another ``recheck`` fresh seeds, on ``train`` and on ``held``, and adopted only if they
+    beat them on both (a mean gain above ``margin`` standard errors, :func:`beats`). A
+    deterministic filter's scores are exact: its best trial is adopted if it beats the defaults
+    on ``train`` (its search score) and on ``held``."""
     from eval.tune_objective import FAILED, evaluate
 
     held = list(held or [])
@@ -645,18 +683,19 @@ def select(
     d_mean, d_rows = evaluate(cfg, train, accept, objective, pool)
     c_mean, c_rows = evaluate(_with(cfg, chosen), train, accept, objective, pool)
     rows = _paired(d_rows, c_rows, [])
-    adopted = c_mean < d_mean
+    adopted = beats(rows, margin)
+    by = f" by more than {margin:g} standard errors" if margin > 0 else ""
     reason = (
-        "the chosen values beat the defaults on fresh seeds of the searched training data"
+        f"the chosen values beat the defaults{by} on fresh seeds of the searched training data"
         if adopted
-        else "the chosen values did not beat the defaults on fresh seeds of the training data"
+        else f"the chosen values did not beat the defaults{by} on fresh seeds of the training data"
     )
     hd = hc = math.nan
     hrows = []
     if adopted and held:
         progress("  checking it on the held-back training data")
         hd, hc, hrows = held_back_check(cfg, chosen, held, accept, objective, pool)
-        adopted = hc < hd
+        adopted = beats(hrows, margin)
         reason += " and on the held-back training data" if adopted else f" {HELD_LOST}"
     return Selection(
         False,
@@ -675,6 +714,9 @@ def select(
         hd,
         hc,
         hrows,
+        margin,
+        paired_gain(rows)[1],
+        paired_gain(hrows)[1],
     )
 
 
@@ -830,6 +872,15 @@ def _decision(r: EstimatorResult) -> str:
     if not sel.adopted:
         return f"defaults kept ({sel.reason})"
     return "tuned adopted"
+
+
+def _gain_text(rows: list[dict[str, Any]], margin: float) -> str:
+    """``"; gain 0.0012 ± 0.0008 (standard error; needed: > 2 × SE)"`` over paired rows of a
+    stochastic filter's check (empty where there is no standard error)."""
+    gain, se = paired_gain(rows)
+    if not math.isfinite(se):
+        return ""
+    return f"; gain {gain:+.4f} ± {se:.4f} (standard error; needed: > {margin:g} × SE)"
 
 
 def _held_check(r: EstimatorResult) -> str:
@@ -988,7 +1039,8 @@ def write_tune_report(
                 f"Held-back training data ({args.dataset_key} "
                 f"{', '.join(str(v) for e in sel.held for v in e.values())}, not searched), "
                 f"seeds {sel.held_seeds}: defaults {sel.held_default:.4f}, chosen "
-                f"{sel.held_chosen:.4f}."
+                f"{sel.held_chosen:.4f}"
+                f"{'' if sel.deterministic else _gain_text(sel.held_rows, sel.margin)}."
             )
         if not sel.deterministic and sel.candidates:
             doc.para(
@@ -996,7 +1048,8 @@ def write_tune_report(
                 f"{sel.search_seeds}), re-run on fresh seeds {sel.rerank_seeds}; the best "
                 f"there was checked against the defaults on seeds {sel.accept_seeds}: "
                 + (
-                    f"defaults {sel.accept_default:.4f}, chosen {sel.accept_chosen:.4f}."
+                    f"defaults {sel.accept_default:.4f}, chosen {sel.accept_chosen:.4f}"
+                    f"{_gain_text(sel.accept_rows, sel.margin)}."
                     if math.isfinite(sel.accept_chosen)
                     else "not needed (the defaults were the best candidate)."
                 )
@@ -1116,6 +1169,7 @@ def fingerprint(estimator: str, args: TuneArgs, cfg: dict[str, Any], objective: 
                 "recheck",
                 "dataset_key",
                 "holdback",
+                "margin",
             )
         },
     }
@@ -1228,6 +1282,7 @@ def tune_one(
         args.recheck,
         held,
         pool,
+        args.margin,
     )
     best = sel.chosen if sel.adopted else {}
     from datasets.atomic import atomic_write_text

@@ -400,6 +400,58 @@ def test_a_deterministic_filter_is_checked_on_the_held_back_dataset_at_one_seed(
     assert sel.adopted and fake.calls == [] and math.isnan(sel.held_chosen)
 
 
+def test_a_gain_within_the_seed_noise_does_not_count_as_beating_the_defaults() -> None:
+    rows = [
+        {"default": d, "chosen": c}
+        for d, c in [(0.1846, 0.1827), (0.1840, 0.1842), (0.1850, 0.1850), (0.1849, 0.1820)]
+    ]
+    # gains 0.0019, -0.0002, 0, 0.0029: mean 0.00115, squared deviations 6.77e-6 in all,
+    # sd sqrt(6.77e-6 / 3) = 0.0015022, se 0.0007511
+    gain, se = tune.paired_gain(rows)
+    assert gain == pytest.approx(0.00115, abs=1e-9)
+    assert se == pytest.approx(0.0007511, rel=1e-4)
+    assert not tune.beats(rows, 2.0)  # 0.00115 < 2 x 0.000751
+    assert tune.beats(rows, 1.5)  # 0.00115 > 1.5 x 0.000751 = 0.001127
+    assert tune.beats(rows, 0.0)  # any positive mean gain
+    steady = [{"default": 0.20, "chosen": 0.18 + 0.001 * i} for i in range(4)]
+    assert tune.beats(steady, 2.0)  # a gain far above its noise
+    worse = [{"default": 0.18, "chosen": 0.20}] * 3
+    assert not tune.beats(worse, 0.0)
+    assert tune.paired_gain([])[0] != tune.paired_gain([])[0]  # NaN: nothing to compare
+
+
+def test_a_noisy_gain_on_the_held_back_dataset_keeps_the_defaults(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import eval.tune_objective as obj
+
+    def fake(cfg, train, seeds, objective, pool=None):  # type: ignore[no-untyped-def]
+        x = cfg["measurement"]["sigma"]
+        rows = []
+        for i, e in enumerate(train):
+            for s in seeds:
+                base = 0.30 if x == 0.1 else (0.25 if e["robot"] < 3 else 0.299)
+                # on the held-back robot the chosen values differ from the defaults by noise
+                noise = 0.004 * ((s * 5) % 3 - 1) if x != 0.1 and e["robot"] == 3 else 0.0
+                rows.append({"dataset": i, "seed": s, "value": base + noise + 0.0001})
+        return sum(r["value"] for r in rows) / len(rows), rows
+
+    monkeypatch.setattr(obj, "evaluate", fake)
+    trials = [tune.Trial(0, {"measurement.sigma": 0.1}, 0.30)]
+    trials.append(tune.Trial(1, {"measurement.sigma": 0.2}, 0.25))
+    args = ({"measurement": {"sigma": 0.1}}, trials, {"measurement.sigma": 0.1})
+    common = ([{"robot": 1}, {"robot": 2}], [0, 1], False, 0.30, "ate_rmse", 1, 3)
+    sel = tune.select(*args, *common, held=[{"robot": 3}], margin=2.0)
+    # held-back gains at seeds 4, 5, 6: 0.001 - 0.004, 0.001, 0.001 + 0.004: mean 0.001,
+    # sd 0.004, se 0.004 / sqrt(3) = 0.00231: within the noise
+    assert sel.held_default - sel.held_chosen == pytest.approx(0.001, abs=1e-9)
+    assert sel.held_gain_se == pytest.approx(0.004 / math.sqrt(3), rel=1e-6)
+    assert not sel.adopted and tune.HELD_LOST in sel.reason and sel.margin == 2.0
+    assert sel.accept_gain_se == pytest.approx(0.0, abs=1e-12)  # a steady gain there
+    # margin=0: any positive mean gain counts, and the same values are adopted
+    assert tune.select(*args, *common, held=[{"robot": 3}], margin=0.0).adopted
+
+
 @pytest.mark.parametrize(
     ("train", "holdback", "searched", "held"),
     [
@@ -415,6 +467,14 @@ def test_the_training_datasets_held_back_from_the_search(
 ) -> None:
     argv = [f"train={train}", "test=9"] + ([f"holdback={holdback}"] if holdback else [])
     assert tune.split_train(tune.parse_args(argv)) == (searched, held)
+
+
+def test_the_margin_argument() -> None:
+    assert tune.parse_args(["train=1", "test=2"]).margin == 2.0
+    assert tune.parse_args(["train=1", "test=2", "margin=0"]).margin == 0.0
+    for bad in ("-1", "x", "nan"):
+        with pytest.raises(tune.TuneError, match="margin must be"):
+            tune.parse_args(["train=1", "test=2", f"margin={bad}"])
 
 
 def test_holding_back_every_training_dataset_is_an_error() -> None:
