@@ -42,6 +42,7 @@ Own arguments (everything else is a ``python -m eval`` override, e.g. ``experime
 * ``seeds=0,1,2,3`` (filter seeds per training run), ``test_seeds=range(0,10)``;
 * ``trials=20``, ``objective=auto|ate_rmse|path_rmse|nll``, ``sampler_seed=0``;
 * ``top=3`` (trials re-run on fresh seeds), ``recheck=4`` (fresh seeds per re-run and check);
+* ``held_seeds=8`` (a stochastic filter's seeds on the held-back training data);
 * ``margin=2`` (a stochastic filter's check: the mean gain over the paired runs must exceed this
   many standard errors of it);
 * ``holdback=N`` (the last N training datasets are held back; default 1 with three or more);
@@ -95,6 +96,7 @@ OWN_KEYS = (
     "markdown",
     "holdback",
     "margin",
+    "held_seeds",
 )
 #: Which dataset key a bare ``train=``/``test=`` value sets, per dataset.
 DATASET_KEYS = {"mrclam": "robot", "sim": "seed", "csv": "path", "e205": "path"}
@@ -123,6 +125,7 @@ class TuneArgs:
     markdown: Path | None = None
     holdback: int | None = None
     margin: float = 2.0
+    held_seeds: int = 8
     overrides: list[str] = field(default_factory=list)
     argv: list[str] = field(default_factory=list)
 
@@ -201,7 +204,7 @@ def parse_args(argv: Sequence[str]) -> TuneArgs:
             raise TuneError("trials must be >= 1")
     if "sampler_seed" in own:
         a.sampler_seed = _ints(own["sampler_seed"], "sampler_seed")[0]
-    for name in ("top", "recheck", "jobs"):
+    for name in ("top", "recheck", "jobs", "held_seeds"):
         if name in own:
             value = _ints(own[name], name)[0]
             if value < 1:
@@ -589,6 +592,7 @@ def select(
     held: list[dict[str, Any]] | None = None,
     pool: Workers | None = None,
     margin: float = 0.0,
+    held_seeds: int | None = None,
 ) -> Selection:
     """Choose the tuned values among the search's trials, and decide whether to adopt them.
 
@@ -596,10 +600,10 @@ def select(
     it. A stochastic filter's search score is a mean over a few seeds, so the best of many
     trials is partly the luckiest; its ``top`` best trials are re-run on ``recheck`` fresh
     seeds and the best there is chosen. The chosen values are then compared with the defaults
-    on another ``recheck`` fresh seeds, on ``train`` and on ``held``, and adopted only if they
-    beat them on both (a mean gain above ``margin`` standard errors, :func:`beats`). A
-    deterministic filter's scores are exact: its best trial is adopted if it beats the defaults
-    on ``train`` (its search score) and on ``held``."""
+    on another ``recheck`` fresh seeds on ``train`` and on ``held_seeds`` (default ``recheck``)
+    seeds on ``held``, and adopted only if they beat them on both (a mean gain above ``margin``
+    standard errors, :func:`beats`). A deterministic filter's scores are exact: its best trial
+    is adopted if it beats the defaults on ``train`` (its search score) and on ``held``."""
     from eval.tune_objective import FAILED, evaluate
 
     held = list(held or [])
@@ -692,9 +696,11 @@ def select(
     )
     hd = hc = math.nan
     hrows = []
+    hseeds: list[int] = []
     if adopted and held:
         progress("  checking it on the held-back training data")
-        hd, hc, hrows = held_back_check(cfg, chosen, held, accept, objective, pool)
+        hseeds = fresh_seeds(rerank, held_seeds or recheck)
+        hd, hc, hrows = held_back_check(cfg, chosen, held, hseeds, objective, pool)
         adopted = beats(hrows, margin)
         reason += " and on the held-back training data" if adopted else f" {HELD_LOST}"
     return Selection(
@@ -710,7 +716,7 @@ def select(
         adopted,
         reason,
         held,
-        accept if held else [],
+        hseeds if hrows else [],
         hd,
         hc,
         hrows,
@@ -1170,6 +1176,7 @@ def fingerprint(estimator: str, args: TuneArgs, cfg: dict[str, Any], objective: 
                 "dataset_key",
                 "holdback",
                 "margin",
+                "held_seeds",
             )
         },
     }
@@ -1283,6 +1290,7 @@ def tune_one(
         held,
         pool,
         args.margin,
+        args.held_seeds,
     )
     best = sel.chosen if sel.adopted else {}
     from datasets.atomic import atomic_write_text

@@ -339,7 +339,7 @@ def test_values_that_lose_on_the_held_back_dataset_are_not_adopted(
     assert sel.chosen == {"measurement.sigma": 0.2} and not sel.adopted
     assert tune.HELD_LOST in sel.reason
     assert sel.accept_chosen < sel.accept_default  # it did win on the searched datasets
-    assert sel.held == held and sel.held_seeds == sel.accept_seeds == [4, 5]
+    assert sel.held == held and sel.held_seeds == sel.accept_seeds == [4, 5]  # recheck=2
     assert sel.held_default == pytest.approx(0.30, abs=0.002)
     assert sel.held_chosen == pytest.approx(0.32, abs=0.002)
     assert {r["dataset"][key] for r in sel.held_rows} == {3} and len(sel.held_rows) == 2
@@ -363,6 +363,23 @@ def test_values_that_lose_on_the_held_back_dataset_are_not_adopted(
     )
     assert sel.adopted and "held-back" in sel.reason
     assert sel.held_chosen == pytest.approx(0.27, abs=0.002)
+    # held_seeds: more seeds on the held-back dataset, fresh after the re-ranking's
+    sel = tune.select(
+        cfg,
+        trials,
+        {"measurement.sigma": 0.1},
+        searched,
+        [0, 1],
+        False,
+        0.30,
+        "ate_rmse",
+        top=1,
+        recheck=2,
+        held=held,
+        held_seeds=5,
+    )
+    assert sel.held_seeds == [4, 5, 6, 7, 8] and len(sel.held_rows) == 5
+    assert sel.accept_seeds == [4, 5]
 
 
 def test_a_deterministic_filter_is_checked_on_the_held_back_dataset_at_one_seed(
@@ -472,6 +489,8 @@ def test_the_training_datasets_held_back_from_the_search(
 def test_the_margin_argument() -> None:
     assert tune.parse_args(["train=1", "test=2"]).margin == 2.0
     assert tune.parse_args(["train=1", "test=2", "margin=0"]).margin == 0.0
+    assert tune.parse_args(["train=1", "test=2"]).held_seeds == 8
+    assert tune.parse_args(["train=1", "test=2", "held_seeds=3"]).held_seeds == 3
     for bad in ("-1", "x", "nan"):
         with pytest.raises(tune.TuneError, match="margin must be"):
             tune.parse_args(["train=1", "test=2", f"margin={bad}"])
