@@ -29,7 +29,9 @@ resample_threshold: 0.5
 # 10000 and keeps many while the belief is spread along the circle (1000 there leave too few
 # near the truth); a known start begins with `particles`. It resamples by i.i.d. draws (Fox's
 # algorithm), not with the systematic resampler above. (particles > 10000: raise
-# pf.kld.max_particles too.)
+# pf.kld.max_particles too.) Its histogram bins are 5 cm x 5 cm x 0.05 rad: with the
+# calibrated odometry a converged cloud is a few decimetres wide, and 0.1 bins counted it with
+# too few particles to converge an unknown start within 30 s on every seed.
 pf:
   resetting:
     init_fraction: 1.0
@@ -37,3 +39,4 @@ pf:
     enabled: true
     min_particles: ${particles}
     max_particles: 10000
+    bin_size: [0.05, 0.05, 0.05]
