@@ -19,7 +19,8 @@ Peers that are not installed are skipped (``pip install -e '.[bench]'``).
 Timing: one process; the (implementation, N) runs are interleaved within each repeat, and the
 table gives the median and min-max over repeats of particle-steps per second of *filter time*
 (:attr:`FilterResult.runtime_s` or the peer's loop, excluding set-up and I/O). The JIT
-warm-up (numba compile, or loading its on-disk cache) is timed separately and excluded. A run
+warm-up (numba compile, or loading its on-disk cache; the serial engine, and the parallel one
+when a size uses it) is timed separately and excluded. A run
 whose probe says it would take longer than ``--max-run-seconds`` runs only the first steps
 (the ``steps`` column; its ATE is then over those steps). Peak RSS is measured per
 configuration in a fresh child process (``VmHWM`` of ``/proc/self/status`` after one run of
@@ -334,11 +335,20 @@ def available(name: str) -> str | None:
     return None
 
 
-def jit_warmup(sc: Scenario) -> float:
-    """Seconds to compile (cold) or load from the cache (warm) the compiled kernels."""
+def jit_warmup(sc: Scenario, sizes: tuple[int, ...] = ()) -> float:
+    """Seconds to compile (cold) or load from the cache (warm) the compiled kernels: the
+    serial engine with every extractor, and the parallel one (from
+    :data:`estimators.compiled.step.PARALLEL_MIN` particles on, a kernel of its own) if a size
+    in ``sizes`` uses it. Without the parallel warm-up its cache load fell into the first
+    timed call at N = 1e5, the probe that sizes the runs, so the probe overstated the step
+    time and the runs were cut to 20 steps (whose rate then carries the reset)."""
+    from estimators.compiled.step import PARALLEL_MIN
+
     t0 = time.perf_counter()
     for extractor in (extraction.mean, extraction.max_weight, extraction.subtractive):
         _ours(True, extractor)(sc, 64, 0, 3)
+    if any(n >= PARALLEL_MIN for n in sizes):
+        _ours(True)(sc, PARALLEL_MIN, 0, 3)
     return time.perf_counter() - t0
 
 
@@ -360,7 +370,7 @@ def peak_rss_mb() -> float:
 def _child(name: str, n: int, steps: int, seed: int) -> None:
     sc = seed_scenario()
     if name == "compiled":
-        jit_warmup(sc)
+        jit_warmup(sc, (n,))
     else:
         RUNNERS[name](sc, 16, seed, 2)  # import the peer before the baseline
     base = peak_rss_mb()
@@ -529,12 +539,16 @@ def preset_rows(
     names: tuple[str, ...], sizes: tuple[int, ...], repeats: int, max_run_seconds: float, rss: bool
 ) -> list[dict[str, Any]]:
     """The presets' PF rows: compiled and numpy interleaved per repeat (see the module)."""
+    from estimators.compiled.step import PARALLEL_MIN
+
     rows: list[dict[str, Any]] = []
     for name in names:
         pr = load_preset(name)
         T = pr.episode.n_steps
         t0 = time.perf_counter()
         pr.run(True, 64, 0, 3)
+        if any(n >= PARALLEL_MIN for n in sizes):  # the parallel engine (see jit_warmup)
+            pr.run(True, PARALLEL_MIN, 0, 3)
         print(f"{name}: {T} steps; JIT warm-up {time.perf_counter() - t0:.2f} s", flush=True)
         steps: dict[tuple[bool, int], int] = {}
         for n in sizes:
@@ -638,7 +652,7 @@ def bench(
     run_impls = [name for name in impls if name not in skipped]
     for name, why in skipped.items():
         print(f"skipping {name}: {why}")
-    jit_s = jit_warmup(sc) if "compiled" in run_impls else float("nan")
+    jit_s = jit_warmup(sc, sizes) if "compiled" in run_impls else float("nan")
     import numba
 
     print(

@@ -435,6 +435,35 @@ def test_prepare_compiles_only_what_the_filter_runs() -> None:
     assert numpy_only.prepare() == 0.0 and not numpy_only.will_compile
 
 
+@pytest.mark.parametrize("n", [1, 5, rs.CHUNK, 2 * rs.CHUNK + 37])
+def test_multinomial_tables_by_chunk_match_the_serial_walk(n: int) -> None:
+    """The chunked global cumulative weight and bucket table (run in parallel in the
+    parallel engine) equal the serial global_cumulative and bucket_table, with runs of zero
+    weights across chunk edges."""
+    from models.kernels.vmath import KERNEL_FASTMATH
+
+    rng = np.random.default_rng(5)
+    w = rng.random(n) * (rng.random(n) < 0.3)
+    w[0 if n == 1 else n // 2] = 1.0
+    chunks = (n + rs.CHUNK - 1) // rs.CHUNK
+    lc = np.empty(n)
+    offs, fac = np.empty(chunks), rng.uniform(0.5, 2.0, chunks)
+    total = 0.0
+    for c in range(chunks):
+        part = w[c * rs.CHUNK : (c + 1) * rs.CHUNK] / fac[c]
+        lc[c * rs.CHUNK : (c + 1) * rs.CHUNK] = np.cumsum(part)
+        offs[c] = total
+        total += fac[c] * lc[min(n, (c + 1) * rs.CHUNK) - 1]
+    want, want_tab = lc.copy(), np.empty(n, dtype=np.int64)
+    rk.global_cumulative(want, offs, fac, 1.0 / total, n)
+    rk.bucket_table(want, n, want_tab)
+    got, got_tab = lc.copy(), np.empty(n, dtype=np.int64)
+    tables = numba.njit(fastmath=KERNEL_FASTMATH, error_model="numpy")(rk.multinomial_tables)
+    tables(got, offs, fac, 1.0 / total, got_tab)  # the engine's flags (step._variant)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(got_tab, want_tab)
+
+
 @settings(max_examples=200, deadline=None)
 @given(
     st.lists(st.sampled_from([0.0, 0.0, 1e-300, 1e-9, 0.5, 1.0, 3.0]), min_size=1, max_size=60),

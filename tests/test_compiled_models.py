@@ -188,3 +188,43 @@ def test_records_carry_the_model_parameters() -> None:
     assert mix is not None
     assert mix.likelihood.log_keep == pytest.approx(math.log(0.8))
     assert mix.likelihood.log_out == pytest.approx(math.log(0.2 / (math.pi * 4.0)))
+
+
+@pytest.mark.parametrize(
+    ("motion", "control", "reads"),
+    [
+        (SeedMotion(mean_speed=0.4), [[0.3]], [0, 1, 3, 4]),
+        (SpeedStateMotion(), [[0.3]], [0, 1, 3]),
+        (ImuAccelMotion(fixed_dt=0.1), [[0.3, 0.5, -0.2]], [0, 1, 2, 3, 4, 5, 6]),
+        (UnicycleOdometry(), [[0.05, 0.3, 0.1], [0.05, 0.2, -0.1]], [0, 1, 2, 3, 4]),
+    ],
+    ids=["seed", "speed_state", "imu_accel", "unicycle"],
+)
+def test_motion_kernels_read_only_the_rows_the_engine_gathers(
+    motion: Any, control: list[list[float]], reads: list[int]
+) -> None:
+    """After a resampling the engine gathers only the rows of the survivors that the motion
+    kernel declares it reads (models.kernels.table): with every other row NaN the kernel
+    writes the same particles, bit for bit."""
+    from estimators.compiled import dispatch
+    from models.kernels import table
+
+    rec = motion.motion_kernel()
+    entry = table.MOTION[type(rec)]
+    rows = motion.state_space.dim + 2
+    gathered = dispatch.gather_rows(rec, rows)
+    assert gathered.tolist() == reads
+    rng = np.random.default_rng(3)
+    m = 37
+    src = rng.normal(size=(rows, m))
+    masked = np.full_like(src, np.nan)
+    masked[gathered] = src[gathered]
+    u = rng.random((entry.uniforms, m))
+    z = rng.normal(size=(entry.normals, m))
+    sv = np.zeros(table.STEP_VALUES)
+    entry.prepare(rec, np.array(control), 0.1, sv)
+    full, part = np.empty_like(src), np.empty_like(src)
+    entry.sample(rec, sv, src, 0, full, 0, m, u, z)
+    entry.sample(rec, sv, masked, 0, part, 0, m, u, z)
+    assert np.isfinite(full).all()
+    np.testing.assert_array_equal(part, full)

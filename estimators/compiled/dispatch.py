@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from numba.core.errors import TypingError
 from numba.extending import overload
 
@@ -47,6 +48,14 @@ def draws_per_particle(motion: Any) -> tuple[int, int]:
     """``(uniforms, normals)`` one particle of ``motion``'s model draws per step."""
     entry = table.MOTION[type(motion)]
     return entry.uniforms, entry.normals
+
+
+def gather_rows(motion: Any, rows: int) -> np.ndarray:
+    """The rows (of ``rows``) of the survivors the engine gathers for ``motion``'s ``sample``:
+    the entry's ``reads``, or all of them."""
+    reads = table.MOTION[type(motion)].reads
+    out = range(rows) if reads is None else [r for r in reads if 0 <= r < rows]
+    return np.array(list(out), dtype=np.int64)
 
 
 def motion_prepare(rec: Any, ctrl: Any, dt: Any, sv: Any) -> None:

@@ -243,6 +243,7 @@ class CompiledParticleFilter:
             alpha_slow=float(rec.alpha_slow) if rec is not None else 0.0,
             alpha_fast=float(rec.alpha_fast) if rec is not None else 0.0,
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
+            gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
     # -- the belief -----------------------------------------------------------------------------

@@ -233,6 +233,32 @@ def bucket_search(gc, tab, n, u):
     return k
 
 
+def multinomial_tables(lc, offs, fac, inv_total, tab):
+    """:func:`global_cumulative` and :func:`bucket_table` by chunk (in parallel in the
+    parallel variant): ``lc`` becomes the global cumulative weight, then each chunk of buckets
+    starts from a binary search and walks as :func:`bucket_table` does (the same table)."""
+    n = lc.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in prange(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        g = lc[lo:hi]
+        o = offs[c]
+        f = fac[c]
+        for j in range(hi - lo):
+            g[j] = (o + f * g[j]) * inv_total
+    lc[n - 1] = 1.0
+    for c in prange(n_chunks):
+        lo = c * CHUNK
+        hi = min(n, lo + CHUNK)
+        k = _search_right(lc, 0, n - 1, lo / n)
+        for b in range(lo, hi):
+            u = b / n
+            while k < n - 1 and lc[k] <= u:
+                k += 1
+            tab[b] = k
+
+
 def resample_pass(lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
     """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
     multinomial draw from the output chunk's stream) into ``anc``; the next motion step

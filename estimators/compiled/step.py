@@ -8,13 +8,17 @@ A step is two passes over the particles, both cut into the chunks of
 
 1. per chunk (:func:`predict_weigh`): the chunk's draws, the motion kernel (gathering the last
    resampling's survivors on the way, so resampling never copies the cloud in a pass of its
-   own), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
+   own; only the rows the motion kernel reads, ``Settings.gather_rows`` from
+   :mod:`models.kernels.table`, since each row is a random-access copy after multinomial
+   resampling), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
    likelihood kernel, one row at a time), then the chunk's weights relative to its own
    maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
    (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
    ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
 2. resampling by output chunk against the chunked cumulative weight
-   (:mod:`estimators.compiled.resample`); the next step's first pass gathers the survivors.
+   (:mod:`estimators.compiled.resample`; multinomial first builds its global cumulative
+   weight and bucket table by chunk too, in parallel); the next step's first pass gathers the
+   survivors.
 
 Mean and covariance come from sums of residuals ``r = x - ref`` about a reference point, the
 previous step's weighted mean (``ref``, kept with the particles), angle residuals wrapped:
@@ -148,6 +152,7 @@ class Settings(NamedTuple):
     alpha_slow: float
     alpha_fast: float
     min_drop: float  #: nats
+    gather_rows: np.ndarray  #: (k,) int64 rows of the survivors the motion kernel reads
 
 
 class Inputs(NamedTuple):
@@ -270,10 +275,10 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
 
 def predict_weigh(
     mrec, qrec, lrec, geo, sv, rows, P, S, anc, gather, lw, uniform_lw, lw_off, cand, lc, ref,
-    streams, sums, argmax, nu, nz,
+    streams, sums, argmax, nu, nz, grows,
 ):  # fmt: skip
-    """Pass 1: draws, motion (from ``S[:, anc]`` when ``gather``, else ``P`` in place), prior
-    log-weights, the rows' log-likelihood, the chunk sums."""
+    """Pass 1: draws, motion (from ``S[grows][:, anc]`` when ``gather``, else ``P`` in place),
+    prior log-weights, the rows' log-likelihood, the chunk sums."""
     n = P.shape[1]
     rows_n = P.shape[0]
     chunks = (n + CHUNK - 1) // CHUNK
@@ -289,7 +294,8 @@ def predict_weigh(
         if gather:
             G = np.empty((rows_n, m))
             ac = anc[lo:hi]
-            for r in range(rows_n):
+            for q in range(grows.shape[0]):
+                r = grows[q]
                 src = S[r]
                 g = G[r]
                 for j in range(m):
@@ -405,6 +411,7 @@ def scratch(n: int, geo: Geometry) -> Scratch:
 PREDICT_WEIGH: Any = None
 REWEIGH: Any = None
 RESAMPLE: Any = None
+TABLES: Any = None
 GATHER: Any = None
 FINISH: Any = None
 
@@ -548,8 +555,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
             else:
                 u0 = next_uniform(streams[chunks]) if resampler == rs.SYSTEMATIC else 0.0
                 if resampler == rs.MULTINOMIAL:
-                    rs.global_cumulative(lc, w.offs, w.fac, inv, n)
-                    rs.bucket_table(lc, n, tab)
+                    TABLES(lc, w.offs, w.fac, inv, tab)
                 RESAMPLE(lc, w.offs, w.fac, inv, resampler, u0, streams, anc, tab)
             uniform_lw = True
             lw_off = 0.0
@@ -597,6 +603,7 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         PREDICT_WEIGH(
             mrec, qrec, lrec, geo, w.sv, rows, P, S, w.anc, pending, lw, uniform_lw, lw_off,
             cand, w.lc, buf.ref, buf.streams, w.sums, w.argmax, cfg.uniforms, cfg.normals,
+            cfg.gather_rows,
         )  # fmt: skip
         flags, uniform_lw, lw_off = FINISH(
             geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
@@ -642,6 +649,7 @@ def episode(variant: str, tag: str = "") -> Any:
                     False,
                     REWEIGH=_variant(reweigh, sfx, par),
                     RESAMPLE=_variant(rs.resample_pass, sfx, par),
+                    TABLES=_variant(rs.multinomial_tables, sfx, par),
                 ),
                 _variant(gather, sfx, par),
             )

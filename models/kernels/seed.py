@@ -17,6 +17,9 @@ from models.kernels.vmath import vsincos
 
 #: Draws per particle of the seed motion: the speed's uniform, the compass noise.
 SEED_UNIFORMS, SEED_NORMALS = 1, 1
+#: Rows of ``src`` that :func:`seed_sample` reads: x, y, cos and sin of the yaw (the new yaw is
+#: the compass's, so the old one is never read).
+SEED_READS = (0, 1, 3, 4)
 
 
 @kernel

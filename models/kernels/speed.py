@@ -16,6 +16,10 @@ from models.kernels.vmath import vsincos
 
 SPEED_UNIFORMS, SPEED_NORMALS = 0, 4
 IMU_UNIFORMS, IMU_NORMALS = 0, 3
+#: Rows of ``src`` the samplers read: the speed state's x, y and v (its yaw is the compass's);
+#: the IMU state's seven rows, not the cos/sin rows (its yaw is the compass's too).
+SPEED_READS = (0, 1, 3)
+IMU_READS = (0, 1, 2, 3, 4, 5, 6)
 
 
 @kernel
@@ -80,29 +84,46 @@ def imu_sample(rec, sv, src, s0, dst, d0, m, U, Z):
     ay0 = sv[1]
     yaw0 = sv[2]
     h = sv[3]
+    sxd = src[0, s0 : s0 + m]
+    sx = src[1, s0 : s0 + m]
+    syd = src[2, s0 : s0 + m]
+    sy = src[3, s0 : s0 + m]
+    std = src[4, s0 : s0 + m]
+    sth = src[5, s0 : s0 + m]
+    stp = src[6, s0 : s0 + m]
+    pxd = dst[0, d0 : d0 + m]
+    px = dst[1, d0 : d0 + m]
+    pyd = dst[2, d0 : d0 + m]
+    py = dst[3, d0 : d0 + m]
+    ptd = dst[4, d0 : d0 + m]
+    pth = dst[5, d0 : d0 + m]
+    ptp = dst[6, d0 : d0 + m]
+    pc = dst[7, d0 : d0 + m]
+    ps = dst[8, d0 : d0 + m]
     z0 = Z[0]
     z1 = Z[1]
     z2 = Z[2]
+    sd_ax = rec.sd_ax
+    sd_ay = rec.sd_ay
+    sd_yaw = rec.sd_yaw
     for j in range(m):
-        q = s0 + j
-        o = d0 + j
-        xd = src[0, q]
-        x = src[1, q]
-        yd = src[2, q]
-        y = src[3, q]
-        td = src[4, q]
-        th = src[5, q]
-        tp = src[6, q]
-        ax = ax0 + z0[j] * rec.sd_ax
-        ay = ay0 + z1[j] * rec.sd_ay
-        yaw = yaw0 + z2[j] * rec.sd_yaw
+        xd = sxd[j]
+        x = sx[j]
+        yd = syd[j]
+        y = sy[j]
+        td = std[j]
+        th = sth[j]
+        tp = stp[j]
+        ax = ax0 + z0[j] * sd_ax
+        ay = ay0 + z1[j] * sd_ay
+        yaw = yaw0 + z2[j] * sd_yaw
         s, c = vsincos(yaw)
-        dst[0, o] = xd + (ax * c - ay * s) * h
-        dst[1, o] = x + xd * h
-        dst[2, o] = yd + (ax * s + ay * c) * h
-        dst[3, o] = y + yd * h
-        dst[4, o] = wrap_floor(th - tp) / h if h > 0.0 else td
-        dst[5, o] = wrap_floor(yaw)
-        dst[6, o] = th
-        dst[7, o] = c
-        dst[8, o] = s
+        pxd[j] = xd + (ax * c - ay * s) * h
+        px[j] = x + xd * h
+        pyd[j] = yd + (ax * s + ay * c) * h
+        py[j] = y + yd * h
+        ptd[j] = wrap_floor(th - tp) / h if h > 0.0 else td
+        pth[j] = wrap_floor(yaw)
+        ptp[j] = th
+        pc[j] = c
+        ps[j] = s

@@ -15,7 +15,10 @@ Kernel signatures (``m`` particles of a chunk; rows as in :mod:`models.kernels.r
   float64 scratch vector of :data:`STEP_VALUES` entries the sample function reads;
 * motion ``sample(rec, sv, src, s0, dst, d0, m, U, Z)``: particles ``src[:, s0:s0+m]`` moved
   into ``dst[:, d0:d0+m]`` (possibly the same memory), every state row and the yaw's cos/sin
-  rows written; ``U`` ``(uniforms, m)`` and ``Z`` ``(normals, m)`` are the chunk's draws;
+  rows written; ``U`` ``(uniforms, m)`` and ``Z`` ``(normals, m)`` are the chunk's draws.
+  ``src`` is read only on the entry's ``reads`` rows: after a resampling the engine gathers
+  just those rows of the survivors into ``src`` (a random-access copy per row, the dearest
+  memory traffic of a multinomial step), and the others hold garbage;
 * measurement ``loglik(rec, row, P, lo, m, out)``: ``out[j] = log p(row | P[:, lo + j])``;
 * measurement ``d2(rec, row, P, lo, m, out)``: the squared Mahalanobis distance of the row
   (what the Student-t likelihood needs; ``None`` if the model has none).
@@ -33,12 +36,14 @@ STEP_VALUES = 16
 
 
 class MotionEntry(NamedTuple):
-    """A motion record's kernels and how many draws each particle takes per step."""
+    """A motion record's kernels, how many draws each particle takes per step, and the rows
+    of ``src`` its ``sample`` reads (``None``: every row)."""
 
     prepare: Callable[..., Any]
     sample: Callable[..., Any]
     uniforms: int
     normals: int
+    reads: tuple[int, ...] | None = None
 
 
 class MeasurementEntry(NamedTuple):
@@ -50,13 +55,17 @@ class MeasurementEntry(NamedTuple):
 
 MOTION: dict[type, MotionEntry] = {
     records.SeedMotionRecord: MotionEntry(
-        seed.seed_prepare, seed.seed_sample, seed.SEED_UNIFORMS, seed.SEED_NORMALS
+        seed.seed_prepare, seed.seed_sample, seed.SEED_UNIFORMS, seed.SEED_NORMALS, seed.SEED_READS
     ),
     records.SpeedStateRecord: MotionEntry(
-        speed.speed_prepare, speed.speed_sample, speed.SPEED_UNIFORMS, speed.SPEED_NORMALS
+        speed.speed_prepare,
+        speed.speed_sample,
+        speed.SPEED_UNIFORMS,
+        speed.SPEED_NORMALS,
+        speed.SPEED_READS,
     ),
     records.ImuAccelRecord: MotionEntry(
-        speed.imu_prepare, speed.imu_sample, speed.IMU_UNIFORMS, speed.IMU_NORMALS
+        speed.imu_prepare, speed.imu_sample, speed.IMU_UNIFORMS, speed.IMU_NORMALS, speed.IMU_READS
     ),
     records.UnicycleRecord: MotionEntry(
         unicycle.unicycle_prepare,
@@ -85,10 +94,14 @@ def register_motion(
     sample: Callable[..., Any],
     uniforms: int,
     normals: int,
+    reads: tuple[int, ...] | None = None,
 ) -> None:
     """Make the engine run ``prepare``/``sample`` (jitted) for motion records of type
-    ``record`` (a flat ``NamedTuple``), drawing ``uniforms`` and ``normals`` per particle."""
-    MOTION[record] = MotionEntry(prepare, sample, int(uniforms), int(normals))
+    ``record`` (a flat ``NamedTuple``), drawing ``uniforms`` and ``normals`` per particle;
+    ``reads`` lists the rows of ``src`` that ``sample`` reads (``None``, the default: all,
+    always safe; a row left out but read gives wrong particles after a resampling)."""
+    rows = None if reads is None else tuple(sorted({int(r) for r in reads}))
+    MOTION[record] = MotionEntry(prepare, sample, int(uniforms), int(normals), rows)
 
 
 def register_measurement(
