@@ -260,6 +260,7 @@ class CompiledParticleFilter:
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
             reg_h=float(reg_h),
             reg_dims=np.array(dims, dtype=np.int64),
+            gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
     # -- the belief -----------------------------------------------------------------------------
