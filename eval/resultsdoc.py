@@ -65,13 +65,20 @@ def machine_description() -> list[str]:
         + ", ".join(f"{name} {_version(name)}" for name in VERSIONED),
     ]
     if hasattr(os, "getloadavg"):
-        one_min = os.getloadavg()[0]
-        lines.append(
-            f"- runnable processes when the page was written (1-minute mean): {one_min:.1f} "
-            f"on {cores} cores; above the core count, other work shared the CPU and the "
-            "timings are slower than on an idle computer"
-        )
+        lines.append(load_line(os.getloadavg()[0], cores))
     return lines
+
+
+def load_line(one_min: float, cores: int) -> str:
+    """The machine line on the load: the 1-minute mean of runnable processes, and what it says
+    about the timings (more runnable processes than cores: they shared the CPU)."""
+    head = f"- runnable processes when the page was written (1-minute mean): {one_min:.1f} "
+    if one_min > cores:
+        return head + (
+            f"on {cores} cores, more than the cores: other work shared the CPU and the timings "
+            "are slower than on an idle computer"
+        )
+    return head + f"on {cores} cores, no more than the cores: the CPU was not oversubscribed"
 
 
 def command_line(module: str, argv: Sequence[str]) -> str:

@@ -243,7 +243,7 @@ def scenario_lab(opts: Options) -> list[Row]:
         rows.append(
             Row(
                 "lab-logs",
-                f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
+                f"{_log_name(log)}: PF path RMSE worst {_fmt(worst)}, mean "
                 f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst); "
                 f"per seed {', '.join(f'{v / ekf:.3f}' for v in pf)}x",
                 "<= 1.10x every seed",
@@ -253,6 +253,11 @@ def scenario_lab(opts: Options) -> list[Row]:
             )
         )
     return rows
+
+
+def _log_name(log: str) -> str:
+    """A lab log's name without the common suffix (``2020_2_26__16_59_7``)."""
+    return Path(log).stem.removesuffix("_filtered")
 
 
 def scenario_lab3_pf(opts: Options) -> list[Row]:
@@ -270,7 +275,7 @@ def scenario_lab3_pf(opts: Options) -> list[Row]:
         rows.append(
             Row(
                 "lab3-pf",
-                f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
+                f"{_log_name(log)}: PF path RMSE worst {_fmt(worst)}, mean "
                 f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst)",
                 "(no goal; EKF for reference)",
                 True,
@@ -428,9 +433,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = format_table(rows)
     print(table)
     if args.markdown is not None:
+        seeds = [
+            f"{what} {text}"
+            for what, text in (("filter seeds", args.seeds), ("dataset seeds", args.data_seeds))
+            if text is not None
+        ]
         write_results_page(
             args.markdown,
-            PAGE_TITLE,
+            PAGE_TITLE + (f" ({', '.join(seeds)})" if seeds else ""),
             command_line("eval.robustness", argv),
             [PAGE_INTRO],
             table.splitlines(),

@@ -36,6 +36,17 @@ def test_the_machine_description_comes_from_the_system() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize(
+    ("load", "says"),
+    [(3.5, "more than the cores: other work shared the CPU"), (1.1, "not oversubscribed")],
+)
+def test_the_load_line_says_which_case_applies(load: float, says: str) -> None:
+    line = resultsdoc.load_line(load, 2)
+    assert f"(1-minute mean): {load:.1f} on 2 cores" in line and says in line
+    other = "not oversubscribed" if load > 2 else "shared the CPU"
+    assert other not in line
+
+
 def test_the_accuracy_page_holds_measured_values(tmp_path: Path) -> None:
     page = tmp_path / "acc.md"
     code = accuracy.main(

@@ -45,7 +45,7 @@ def test_the_results_page_holds_the_rows_of_the_chosen_seeds(tmp_path: Path) -> 
     argv = ["--only", "lab4-report", "--seeds", "7", "--pf", "resampler=systematic"]
     assert robustness.main([*argv, "--markdown", str(page)]) == 0
     text = page.read_text()
-    assert text.startswith(f"# {robustness.PAGE_TITLE}\n")
+    assert text.startswith(f"# {robustness.PAGE_TITLE} (filter seeds 7)\n")
     assert (
         "python -m eval.robustness --only lab4-report --seeds 7 --pf resampler=systematic" in text
     )
