@@ -243,7 +243,7 @@ def scenario_lab(opts: Options) -> list[Row]:
         rows.append(
             Row(
                 "lab-logs",
-                f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
+                f"{_log_name(log)}: PF path RMSE worst {_fmt(worst)}, mean "
                 f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst); "
                 f"per seed {', '.join(f'{v / ekf:.3f}' for v in pf)}x",
                 "<= 1.10x every seed",
@@ -253,6 +253,11 @@ def scenario_lab(opts: Options) -> list[Row]:
             )
         )
     return rows
+
+
+def _log_name(log: str) -> str:
+    """A lab log's name without the common suffix (``2020_2_26__16_59_7``)."""
+    return Path(log).stem.removesuffix("_filtered")
 
 
 def scenario_lab3_pf(opts: Options) -> list[Row]:
@@ -270,7 +275,7 @@ def scenario_lab3_pf(opts: Options) -> list[Row]:
         rows.append(
             Row(
                 "lab3-pf",
-                f"{log[:20]}: PF path RMSE worst {_fmt(worst)}, mean "
+                f"{_log_name(log)}: PF path RMSE worst {_fmt(worst)}, mean "
                 f"{_fmt(statistics.fmean(pf))} / EKF {_fmt(ekf)} = {worst / ekf:.3f}x (worst)",
                 "(no goal; EKF for reference)",
                 True,
@@ -310,20 +315,22 @@ def scenario_mrclam(opts: Options) -> list[Row]:
         return [Row("mrclam", "MRCLAM_Dataset6 not found", "-", False, "-")]
     rows: list[Row] = []
     robots = range(1, 3) if opts.quick else range(1, 6)
-    seed = opts.seeds[0] if opts.seeds is not None else 0
+    fs = opts.filter_seeds(10, 3)
     for r in robots:
         base = ["experiment=mrclam", f"dataset.root={root}", f"dataset.robot={r}"]
-        pf = run_metrics([*base, "estimator=pf", f"seed={seed}", *opts.pf])["ate_rmse"]
+        pf = [run_metrics([*base, "estimator=pf", f"seed={s}", *opts.pf])["ate_rmse"] for s in fs]
         ekf = run_metrics([*base, "estimator=ekf"])["ate_rmse"]
-        goal = "<= EKF" + (" and <= 0.14 m" if r == 1 else "")
-        ok = pf <= ekf and (r != 1 or pf <= 0.14)
+        goal = "<= EKF" + (" and <= 0.14 m" if r == 1 else "") + ", every seed"
+        worst = max(pf)
+        ok = worst <= ekf and (r != 1 or worst <= 0.14)
         rows.append(
             Row(
                 "mrclam",
-                f"Robot{r}: PF ATE {_fmt(pf)} / EKF {_fmt(ekf)}",
+                f"Robot{r}: PF ATE mean {_fmt(float(np.mean(pf)))}, worst {_fmt(worst)} "
+                f"/ EKF {_fmt(ekf)}",
                 goal,
                 ok,
-                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={seed}",
+                f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={_span(fs)}",
             )
         )
     return rows
@@ -426,9 +433,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     table = format_table(rows)
     print(table)
     if args.markdown is not None:
+        seeds = [
+            f"{what} {text}"
+            for what, text in (("filter seeds", args.seeds), ("dataset seeds", args.data_seeds))
+            if text is not None
+        ]
         write_results_page(
             args.markdown,
-            PAGE_TITLE,
+            PAGE_TITLE + (f" ({', '.join(seeds)})" if seeds else ""),
             command_line("eval.robustness", argv),
             [PAGE_INTRO],
             table.splitlines(),
