@@ -57,11 +57,13 @@ or config that does not load); 130 interrupted.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -414,14 +416,18 @@ def run_search(cmd: list[str], sweep_dir: Path, trials: int = 0) -> dict[str, An
     }
     t0 = time.perf_counter()
     with open(sweep_dir / "search.log", "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        # its own process group: an interrupt stops the sweeper and its trial workers together
+        proc = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
         seen = 0
         try:
             while proc.poll() is None:
                 time.sleep(2.0)
                 seen = _search_progress(sweep_dir, seen, trials, t0)
         except BaseException:
-            proc.terminate()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGTERM)
             proc.wait()
             raise
         _search_progress(sweep_dir, seen, trials, t0)
