@@ -392,13 +392,23 @@ class CompiledParticleFilter:
             ctrl_start = np.zeros(n_steps + 1, dtype=np.int64)
             np.cumsum([c.shape[0] for c in parts], out=ctrl_start[1:])
             ctrl_data = np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros((0, 3))
-        rs_ = [np.asarray(r, dtype=np.float64) for r in rows]
-        nonempty = [
-            r.reshape(r.shape[0], -1) if r.ndim == 2 else r.reshape(1, -1) for r in rs_ if r.size
-        ]
-        counts = [0 if r.size == 0 else (r.shape[0] if r.ndim == 2 else 1) for r in rs_]
+        # One Python pass over the steps (this is most of a 1000-particle run's Python time).
+        f64 = np.dtype(np.float64)
+        rs_ = [r if type(r) is np.ndarray and r.dtype == f64 else np.asarray(r, f64) for r in rows]
+        nonempty = []
+        counts = []
+        for r in rs_:
+            if r.size == 0:
+                counts.append(0)
+            elif r.ndim == 2:
+                nonempty.append(r)
+                counts.append(r.shape[0])
+            else:
+                nonempty.append(r.reshape(1, -1))
+                counts.append(1)
         row_start = np.zeros(n_steps + 1, dtype=np.int64)
-        np.cumsum(counts, out=row_start[1:])
+        row_start[1:] = counts
+        np.cumsum(row_start, out=row_start)
         row_data = np.ascontiguousarray(np.concatenate(nonempty)) if nonempty else np.zeros((0, 1))
         if self._plan.check_rows is not None and row_data.shape[0]:
             self._plan.check_rows(row_data)
