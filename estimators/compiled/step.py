@@ -8,13 +8,17 @@ A step is two passes over the particles, both cut into the chunks of
 
 1. per chunk (:func:`predict_weigh`): the chunk's draws, the motion kernel (gathering the last
    resampling's survivors on the way, so resampling never copies the cloud in a pass of its
-   own), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
+   own; only the rows the motion kernel reads, ``Settings.gather_rows`` from
+   :mod:`models.kernels.table`, since each row is a random-access copy after multinomial
+   resampling), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
    likelihood kernel, one row at a time), then the chunk's weights relative to its own
    maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
    (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
    ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
 2. resampling by output chunk against the chunked cumulative weight
-   (:mod:`estimators.compiled.resample`); the next step's first pass gathers the survivors.
+   (:mod:`estimators.compiled.resample`; multinomial first builds its global cumulative
+   weight and bucket table by chunk too, in parallel); the next step's first pass gathers the
+   survivors.
 
 Mean and covariance come from sums of residuals ``r = x - ref`` about a reference point, the
 previous step's weighted mean (``ref``, kept with the particles), angle residuals wrapped:
@@ -164,6 +168,7 @@ class Settings(NamedTuple):
     average_drop: float  #: nats; <= 0: the per-step threshold only
     reset_alpha_fast: float
     reset_alpha_slow: float
+    gather_rows: np.ndarray  #: (k,) int64 rows of the survivors the motion kernel reads
 
 
 class Inputs(NamedTuple):
@@ -286,10 +291,10 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
 
 def predict_weigh(
     mrec, qrec, lrec, geo, sv, rows, P, S, anc, gather, lw, uniform_lw, lw_off, cand, lc, ref,
-    streams, sums, argmax, nu, nz, jitter, dims, root,
+    streams, sums, argmax, nu, nz, jitter, dims, root, grows,
 ):  # fmt: skip
-    """Pass 1: draws, motion (from ``S[:, anc]`` when ``gather``, else ``P`` in place; the
-    gathered survivors first moved by regularisation's kernel ``root`` when ``jitter``), prior
+    """Pass 1: draws, motion (from ``S[grows][:, anc]`` when ``gather``, else ``P`` in place;
+    every row, first moved by regularisation's kernel ``root``, when ``jitter``), prior
     log-weights, the rows' log-likelihood, the chunk sums."""
     n = P.shape[1]
     rows_n = P.shape[0]
@@ -305,7 +310,11 @@ def predict_weigh(
         if gather:
             G = np.empty((rows_n, m))
             ac = anc[lo:hi]
-            for r in range(rows_n):
+            # The motion's rows only; every row when jittered (the jitter reads and rewrites
+            # the jittered dimensions and the yaw's cos/sin).
+            n_gather = rows_n if jitter else grows.shape[0]
+            for q in range(n_gather):
+                r = q if jitter else grows[q]
                 src = S[r]
                 g = G[r]
                 for j in range(m):
@@ -437,6 +446,7 @@ def scratch(n: int, geo: Geometry, probe: int = 1) -> Scratch:
 PREDICT_WEIGH: Any = None
 REWEIGH: Any = None
 RESAMPLE: Any = None
+TABLES: Any = None
 GATHER: Any = None
 FINISH: Any = None
 
@@ -580,8 +590,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
             else:
                 u0 = next_uniform(streams[chunks]) if resampler == rs.SYSTEMATIC else 0.0
                 if resampler == rs.MULTINOMIAL:
-                    rs.global_cumulative(lc, w.offs, w.fac, inv, n)
-                    rs.bucket_table(lc, n, tab)
+                    TABLES(lc, w.offs, w.fac, inv, tab)
                 RESAMPLE(lc, w.offs, w.fac, inv, resampler, u0, streams, anc, tab)
             uniform_lw = True
             lw_off = 0.0
@@ -649,7 +658,7 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         PREDICT_WEIGH(
             mrec, qrec, lrec, geo, w.sv, rows, P, S, w.anc, pending, lw, uniform_lw, lw_off,
             cand, w.lc, buf.ref, buf.streams, w.sums, w.argmax, cfg.uniforms, cfg.normals,
-            pending and w.rooted[0] != 0, cfg.reg_dims, w.root,
+            pending and w.rooted[0] != 0, cfg.reg_dims, w.root, cfg.gather_rows,
         )  # fmt: skip
         w.rooted[0] = 0
         if cfg.reset and rows.shape[0] > 0:
@@ -710,6 +719,7 @@ def episode(variant: str, tag: str = "") -> Any:
                     False,
                     REWEIGH=_variant(reweigh, sfx, par),
                     RESAMPLE=_variant(rs.resample_pass, sfx, par),
+                    TABLES=_variant(rs.multinomial_tables, sfx, par),
                 ),
                 _variant(gather, sfx, par),
             )
