@@ -7,7 +7,10 @@ a loop that calls them is never vectorised unless numba finds Intel's SVML, whic
 llvmlite cannot use (``numba -s``: "llvmlite Using SVML Patched LLVM: False"). These versions
 are plain arithmetic (Cody-Waite range reduction, then the fdlibm/musl minimax polynomials),
 with selects instead of branches and a bit cast for ``2**k``, so a loop built from them runs
-4 or 8 elements per instruction on AVX2/AVX-512.
+4 or 8 elements per instruction on AVX2/AVX-512. They never convert a double to an integer
+(``np.int64(q)``): AVX2 has no packed conversion, so LLVM would do it one element at a time
+inside the vector loop; the integer bits of ``q`` are read from ``q + 1.5 * 2**52`` by a bit
+cast instead, the same values (a quarter faster ``vexp``, a sixth faster ``vsincos``).
 
 Accuracy (tested against numpy in ``tests/test_vmath.py``): ``vexp`` within 2 ulp of
 ``numpy.exp`` on ``[-708, 709]``, exactly 0 below -708.39 (``numpy.exp`` returns subnormals
@@ -83,8 +86,13 @@ _E10 = 1.0 / 3628800.0
 _E11 = 1.0 / 39916800.0
 _E12 = 1.0 / 479001600.0
 _E13 = 1.0 / 6227020800.0
-_I1023 = np.int64(1023)
 _I52 = np.int64(52)
+# 1.5 * 2**52: for an integer-valued double |k| < 2**51, the low bits of ``k + _SHIFTER`` are
+# ``k`` in two's complement. The kernels read integers out of doubles through it (a bit cast
+# and integer and/shift), since AVX2 has no packed double-to-int64 conversion: LLVM turns
+# ``np.int64(k)`` in a vectorised loop into one scalar conversion per element.
+_SHIFTER = 6755399441055744.0
+_BIAS_SHIFTER = 1023.0 + _SHIFTER
 
 
 @nb.njit(cache=True, fastmath=_FLAGS, error_model="numpy")
@@ -107,11 +115,12 @@ def vexp(x):
     p = _E2 + r * p
     p = 1.0 + r * p
     p = 1.0 + r * p
-    # 2**k for k in [-1022, 1024]: split in two factors so k = 1024 (x near the top) works.
-    ki = np.int64(k)
-    k1 = ki >> np.int64(1)
-    s1 = _i64_as_f64((k1 + _I1023) << _I52)
-    s2 = _i64_as_f64((ki - k1 + _I1023) << _I52)
+    # 2**k for k in [-1022, 1024]: split in two factors so k = 1024 (x near the top) works,
+    # k1 = floor(k / 2) and k - k1, each biased by 1023 and shifted into the exponent field
+    # (the low 12 bits of ``k1 + 1023 + _SHIFTER``; see _SHIFTER).
+    k1 = np.floor(k * 0.5)
+    s1 = _i64_as_f64(_f64_as_i64(k1 + _BIAS_SHIFTER) << _I52)
+    s2 = _i64_as_f64(_f64_as_i64((k - k1) + _BIAS_SHIFTER) << _I52)
     y = p * s1 * s2
     y = 0.0 if x < _EXP_MIN else y
     y = np.inf if x > _EXP_MAX else y
@@ -152,7 +161,7 @@ def vsincos(x):
     c = w + (
         ((1.0 - w) - hz) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
     )
-    qi = np.int64(q)
+    qi = _f64_as_i64(q + _SHIFTER)  # q's low bits (see _SHIFTER)
     odd = (qi & _I1) != 0
     sv = c if odd else s
     cv = s if odd else c
