@@ -181,6 +181,7 @@ class EpisodeArrays:
     recovered: np.ndarray
     step_time: FloatArray
     snapshots: dict[int, Snapshot]
+    particle_count: np.ndarray | None = None  #: (T,) int64 the count after each step
 
 
 @runtime_checkable

@@ -90,8 +90,10 @@ class ParticleFilter:
 
     Notes
     -----
-    These techniques have no compiled kernels (a filter using any of them runs here, on the
-    numpy path); all default to off, which is the report's filter.
+    All default to off, which is the report's filter. The compiled path runs regularisation
+    (without ``shrink``), resetting (resets with the pylon models) and KLD-sampling too
+    (:func:`estimators.compiled.make_particle_filter`); a filter with tempering or the
+    proposal runs here.
     """
 
     motion: MotionModel

@@ -164,5 +164,5 @@ def run_filter(
         runtime_s=float(step_time.sum()),
         nis=nis,
         nis_dof=nis_dof,
-        particle_count=None if episode is not None else particle_count,
+        particle_count=particle_count if episode is None else episode.particle_count,
     )

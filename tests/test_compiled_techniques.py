@@ -16,6 +16,7 @@ from estimators.compiled import make_particle_filter
 from estimators.compiled import step as engine
 from estimators.compiled import streams as rs
 from estimators.compiled.filter import CompiledParticleFilter
+from estimators.kld import KLDSampling
 from estimators.regularisation import Regularisation
 from estimators.resetting import Resetting
 from estimators.run import FilterResult
@@ -39,12 +40,23 @@ class JitterStreamRng(StreamRng):
         return np.asarray(e.T.copy())
 
 
+class KldStreamRng(JitterStreamRng):
+    """KLD-sampling's ``rng.random(max_particles)``: the uniforms the kernel draws one by one
+    from the resampling stream (whatever the count)."""
+
+    def random(self, size: int | None = None) -> Any:
+        st = self.streams[self.n_chunks]
+        if size is None:
+            return rs.next_uniform(st)
+        return np.array([rs.next_uniform(st) for _ in range(size)])
+
+
 def jitter_draws(pc: Any, pn: Any, scheme: str) -> None:
     from estimators.compiled import dispatch
 
     assert pc._state is not None
     nu, nz = dispatch.draws_per_particle(pc._plan.motion)
-    pn._rng = JitterStreamRng(pc._state.streams.copy(), pc.num_particles, scheme, nu, nz)
+    pn._rng = JitterStreamRng(pc._state.streams.copy(), len(pc.particles), scheme, nu, nz)
 
 
 @pytest.mark.parametrize(
@@ -185,7 +197,7 @@ def both_draws(pc: Any, pn: Any, scheme: str) -> None:
     from estimators.compiled import dispatch
 
     nu, nz = dispatch.draws_per_particle(pc._plan.motion)
-    pc._rng = JitterStreamRng(pc._state.streams.copy(), pc.num_particles, scheme, nu, nz)
+    pc._rng = JitterStreamRng(pc._state.streams.copy(), len(pc.particles), scheme, nu, nz)
 
 
 @pytest.mark.parametrize("reg", [None, Regularisation(scale=0.8)])
@@ -438,3 +450,80 @@ def test_resetting_run_same_seed_same_run_whatever_the_threads_or_calls(
     monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
     assert_same(go(), one)
     assert not np.array_equal(go(seed=6).means, one.means)
+
+
+# -- KLD-sampling -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("start", ["known", "unknown"])
+def test_kld_identical_to_numpy_with_the_same_draws(
+    start: str, short_episode: Episode, monkeypatch: Any
+) -> None:
+    """KLD-sampling's ancestors, counts and every output agree with the numpy path's fed the
+    same uniforms (the kernel draws them from the resampling stream, as the numpy path's
+    ``rng.random`` is given them here); an unknown start begins with ``max_particles``."""
+    kld = KLDSampling(min_particles=300, max_particles=4000, bin_size=(0.2, 0.2, 0.2))
+    kw = {"resampler": resampling.systematic, "extractor": ex.mean, "kld": kld}
+    pc, pn = make_pf(3000, True, **kw), make_pf(3000, False, **kw)
+    assert isinstance(pc, CompiledParticleFilter) and isinstance(pn, ParticleFilter)
+    prior = BOX_PRIOR if start == "unknown" else Prior(kind="known", pose=BOX_PRIOR.pose)
+    counts = []
+
+    def step_counts(pc: Any, pn: Any, scheme: str) -> None:
+        from estimators.compiled import dispatch
+
+        counts.append(len(pc.particles))
+        assert len(pc.particles) == len(pn.particles)
+        nu, nz = dispatch.draws_per_particle(pc._plan.motion)
+        pn._rng = KldStreamRng(pc._state.streams.copy(), len(pc.particles), scheme, nu, nz)
+
+    monkeypatch.setattr("tests.test_compiled.same_draws", step_counts)
+    compare_pair(pc, pn, steps_of(short_episode, 6), "systematic", prior)
+    assert counts[0] == (4000 if start == "unknown" else 3000)
+    assert len(set(counts)) > 1  # the count adapts
+
+
+def test_kld_count_follows_the_spread_of_the_belief(short_episode: Episode) -> None:
+    """From an unknown start the compiled filter begins with max_particles (8000); with 2 cm
+    bins the count rises while the belief is spread along the reading's arc and falls as it
+    converges (measured, seed 2: up to 2450 over steps 0-11, mean 509 over steps 20-59); the
+    counts are the run's particle_count."""
+    kld = KLDSampling(min_particles=100, max_particles=8000, bin_size=(0.02, 0.02, 0.02))
+    pf = make_pf(1000, True, kld=kld)
+    pf.reset(BOX_PRIOR, np.random.default_rng(0))
+    assert len(pf.particles) == 8000
+    fr = run(short_episode, 1000, 2, steps=60, kld=kld, extractor=ex.mean)
+    assert fr.particle_count is not None
+    assert np.all((fr.particle_count >= 100) & (fr.particle_count <= 8000))
+    assert fr.particle_count[:12].max() > 1500
+    assert fr.particle_count[20:].mean() < 1000
+
+
+def test_kld_run_same_seed_same_run_whatever_the_threads_or_calls(
+    short_episode: Episode, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Fine bins: the count varies above the parallel kernels' threshold.
+    kld = KLDSampling(
+        min_particles=engine.PARALLEL_MIN + 100, max_particles=40_000, bin_size=(0.003,) * 3
+    )
+
+    def go(whole: bool = True, seed: int = 5) -> FilterResult:
+        return run(  # type: ignore[no-any-return]
+            short_episode, 20_000, seed, whole=whole, steps=25, kld=kld,
+            regularisation=Regularisation(),
+        )  # fmt: skip
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = go()
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = go()
+    finally:
+        numba.set_num_threads(before)
+    assert one.particle_count is not None and len(set(one.particle_count.tolist())) > 1
+    assert_same(one, many)
+    np.testing.assert_array_equal(one.particle_count, many.particle_count)  # type: ignore[arg-type]
+    assert_same(go(whole=False), one)
+    monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
+    assert_same(go(), one)

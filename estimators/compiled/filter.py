@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+from scipy.special import ndtri
 
 from estimators import extraction
 from estimators.base import (
@@ -32,6 +33,7 @@ from estimators.base import (
     check_particle_settings,
 )
 from estimators.extraction import Extractor, max_weight
+from estimators.kld import KLDSampling
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
@@ -141,7 +143,9 @@ class CompiledParticleFilter:
     measurement after an unknown start runs that one step on the numpy path's code
     (:meth:`_numpy_step`) between compiled calls; its per-update test (``reset=True``) runs
     in the kernel, which returns before the update of a step where it fires, and the reset and
-    the rest of that step run on the numpy path's code (:meth:`_reset_step`).
+    the rest of that step run on the numpy path's code (:meth:`_reset_step`). ``kld`` draws
+    each resampling's ancestors and count in the kernel, which returns; the survivors are
+    gathered into buffers of the new count here (:meth:`_kld_gather`).
     """
 
     motion: MotionModel
@@ -153,6 +157,7 @@ class CompiledParticleFilter:
     recovery: Recovery | None = None
     regularisation: Regularisation | None = None
     resetting: Resetting | None = None
+    kld: KLDSampling | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -196,7 +201,17 @@ class CompiledParticleFilter:
         """``"parallel"`` from :data:`estimators.compiled.step.PARALLEL_MIN` particles on."""
         from estimators.compiled import step
 
-        return "parallel" if self.num_particles >= step.PARALLEL_MIN else "serial"
+        n = self.num_particles if self.kld is None else max(self.num_particles, self._kld_max)
+        return "parallel" if n >= step.PARALLEL_MIN else "serial"
+
+    @property
+    def _kld_max(self) -> int:
+        return 0 if self.kld is None else self.kld.max_particles
+
+    @property
+    def count(self) -> int:
+        """The current particle count (``num_particles`` unless KLD-sampling adapts it)."""
+        return int(self._s.P.shape[1])
 
     def _engine(self) -> Any:
         _tune_openmp()  # before numba loads its OpenMP layer (at the first parallel call)
@@ -281,7 +296,14 @@ class CompiledParticleFilter:
         reg = self.regularisation
         d = self.state_space.dim
         dims = list(range(d)) if reg is None or reg.dims is None else list(reg.dims)
-        reg_h = 0.0 if reg is None else reg.bandwidth(self.num_particles, len(dims))
+        # With KLD-sampling the bandwidth depends on each resampling's count: the survivors are
+        # roughened in Python (_kld_gather).
+        reg_h = (
+            0.0
+            if reg is None or self.kld is not None
+            else reg.bandwidth(self.num_particles, len(dims))
+        )
+        kld = self.kld
         rst = self.resetting
         reset = rst is not None and rst.reset
         return step.Settings(
@@ -302,6 +324,13 @@ class CompiledParticleFilter:
             average_drop=float(rst.average_drop or 0.0) if rst is not None else 0.0,
             reset_alpha_fast=float(rst.alpha_fast) if rst is not None else 0.0,
             reset_alpha_slow=float(rst.alpha_slow) if rst is not None else 0.0,
+            kld=kld is not None,
+            kld_bins=np.array(kld.bin_size if kld is not None else (1.0, 1.0, 1.0)),
+            kld_min=int(kld.min_particles) if kld is not None else 0,
+            kld_max=int(kld.max_particles) if kld is not None else 0,
+            kld_batch=int(kld.batch) if kld is not None else 1,
+            kld_epsilon=float(kld.epsilon) if kld is not None else 1.0,
+            kld_z=float(ndtri(1.0 - kld.delta)) if kld is not None else 0.0,
             gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
@@ -328,7 +357,7 @@ class CompiledParticleFilter:
 
     def _log_weights(self) -> FloatArray:
         s = self._s
-        n = self.num_particles
+        n = self.count
         if s.uniform:
             return np.full(n, -np.log(n))
         return np.asarray(np.maximum(s.lw - s.lw_off, np.log(np.finfo(float).tiny)))
@@ -340,10 +369,12 @@ class CompiledParticleFilter:
     def set_belief(self, particles: FloatArray, log_weights: FloatArray) -> None:
         """Replace the belief; log-weights are normalised here."""
         p = np.asarray(particles, dtype=np.float64)
-        if p.shape != (self.num_particles, self.state_space.dim):
-            raise EstimationError(
-                f"set_belief: particles must be {(self.num_particles, self.state_space.dim)}"
-            )
+        d = self.state_space.dim
+        if self.kld is not None and p.ndim == 2 and p.shape[0] >= 1 and p.shape[1] == d:
+            if p.shape[0] != self.count:
+                self._resize(p.shape[0])
+        elif p.shape != (self.num_particles, d):
+            raise EstimationError(f"set_belief: particles must be {(self.num_particles, d)}")
         w, lse = normalize(np.asarray(log_weights, dtype=np.float64))
         if not np.isfinite(lse):
             w = np.full(p.shape[0], 1.0 / p.shape[0])
@@ -364,6 +395,8 @@ class CompiledParticleFilter:
 
         step = self._engine()
         n = self.num_particles
+        if self.kld is not None and prior.kind == "unknown":
+            n = self.kld.max_particles  # as the numpy path: the most spread belief
         d = self.state_space.dim
         self._rng = rng
         if self.recovery is not None:
@@ -377,12 +410,26 @@ class CompiledParticleFilter:
             Q=np.empty_like(p),
             lw=np.empty(n),
             cand=np.empty(n),
-            streams=streams.new_streams(rng, streams.n_chunks(n) + 1),
+            streams=streams.new_streams(rng, streams.n_chunks(max(n, self._kld_max)) + 1),
             ref=self.state_space.weighted_mean(particles, np.full(n, 1.0 / n)),
             avg=np.full(2, np.nan),
-            scratch=step.scratch(n, self._geometry(step), self._probe()),
+            scratch=step.scratch(n, self._geometry(step), self._probe(), self._kld_max),
         )
         self._write_particles(particles)
+
+    def _resize(self, n: int) -> None:
+        """Buffers for ``n`` particles (KLD-sampling changed the count); the caller writes
+        the particles and weights."""
+        step = self._engine()
+        s = self._s
+        d = self.state_space.dim
+        s.P = np.empty((d + 2, n))
+        s.Q = np.empty_like(s.P)
+        s.lw = np.empty(n)
+        s.cand = np.empty(n)
+        avg = s.scratch.reset_avg.copy()
+        s.scratch = step.scratch(n, self._geometry(step), self._probe(), self._kld_max)
+        s.scratch.reset_avg[:] = avg
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
         arrays = self._run(
@@ -396,7 +443,9 @@ class CompiledParticleFilter:
             updated=bool(arrays.updated[0]),
             log_likelihood=float(arrays.log_likelihood[0]),
             recovered=bool(arrays.recovered[0]),
-            particle_count=self.num_particles,
+            particle_count=int(arrays.particle_count[0])
+            if arrays.particle_count is not None
+            else self.count,
         )
 
     def run_episode(
@@ -493,6 +542,7 @@ class CompiledParticleFilter:
         plan = self._plan
         step_time = np.zeros(n_steps)
         recovered = np.zeros(n_steps, dtype=bool)
+        counts = np.zeros(n_steps, dtype=np.int64)
         snapshots: dict[int, Snapshot] = {}
         prep = time.perf_counter() - t_prep
         k = 0
@@ -508,6 +558,7 @@ class CompiledParticleFilter:
             if k_py == k:
                 control = controls[k]
                 recovered[k] = self._numpy_step(k, float(dt[k]), control, raw_rows[k], out)
+                counts[k] = self.count
                 step_time[k] = time.perf_counter() - t0 + prep
                 prep = 0.0
                 if snapshot_every > 0 and (k % snapshot_every == 0 or k == n_steps - 1):
@@ -525,9 +576,12 @@ class CompiledParticleFilter:
                 inputs, out, k, k1, s.uniform, float(s.lw_off),
             )  # fmt: skip
             k_next = int(k_next)
+            counts[k:k_next] = self.count
             if k_next > k:
                 last = k_next - 1
                 flags = int(out.flags[last])
+                if flags & step.FLAG_KLD:
+                    counts[last] = self._kld_gather(out.covs[last])
                 if flags & step.FLAG_RECOVERED:
                     self._last_rows = raw_rows[last]
                     self._after_degenerate()
@@ -544,6 +598,7 @@ class CompiledParticleFilter:
             if k_next < k1 and out.flags[k_next] & step.FLAG_RESET:
                 # Resetting's test fired before this step's update: finish it on numpy.
                 recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out)
+                counts[k_next] = self.count
                 step_time[k_next] = time.perf_counter() - t0 + prep
                 prep = 0.0
                 if snapshot_every > 0 and (k_next % snapshot_every == 0 or k_next == n_steps - 1):
@@ -563,7 +618,28 @@ class CompiledParticleFilter:
             recovered=((flags_all & step.FLAG_RECOVERED) != 0) | recovered,
             step_time=step_time,
             snapshots=snapshots,
+            particle_count=counts,
         )
+
+    def _kld_gather(self, cov: FloatArray) -> int:
+        """After the kernel's KLD-sampling: the ``Scratch.kld_count`` survivors into buffers of
+        that count, uniform weights; with regularisation, roughened by the numpy path's kernel
+        (its bandwidth for the new count) and ``cov`` made the regularised density's. Returns
+        the count."""
+        s = self._s
+        m = int(s.scratch.kld_count[0])
+        anc = s.scratch.anc[:m].copy()
+        survivors = np.ascontiguousarray(s.P[: self.state_space.dim, anc].T)
+        reg = self.regularisation
+        if reg is not None:
+            survivors = reg.jitter(survivors, cov, self.state_space, self._rng)
+            cov[:] = reg.inflate(cov, m, self.state_space)
+        if m != self.count:
+            self._resize(m)
+        self._write_particles(survivors)
+        s.uniform = True
+        s.lw_off = 0.0
+        return m
 
     # -- the steps that run on the numpy path's code ------------------------------------------
 
@@ -585,12 +661,13 @@ class CompiledParticleFilter:
         return ParticleFilter(
             motion=self.motion,
             measurement=self.measurement,
-            num_particles=self.num_particles,
+            num_particles=self.count,
             resampler=self.resampler,
             extractor=self.extractor,
             resample_threshold=self.resample_threshold,
             regularisation=self.regularisation,
             resetting=self.resetting,
+            kld=self.kld,
         )
 
     def _numpy_step(

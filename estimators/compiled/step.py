@@ -58,6 +58,7 @@ from estimators.compiled.dispatch import motion_prepare, motion_sample, row_logl
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
 from estimators.compiled.techniques import (
     jitter_chunk,
+    kld_ancestors,
     regularise_resampled,
     reset_probe,
     reset_trigger,
@@ -101,6 +102,8 @@ EXTRACTORS: dict[str, type] = {"max_weight": MaxWeight, "mean": Mean, "subtracti
 FLAG_RESAMPLED, FLAG_UPDATED, FLAG_RECOVERED, FLAG_INJECT = 1, 2, 4, 8
 #: Resetting's test fired: the kernel returned after the step's first pass, before its update.
 FLAG_RESET = 16
+#: KLD-sampling drew ``Scratch.kld_count`` ancestors: the kernel returned without gathering.
+FLAG_KLD = 32
 
 # Chunk sums, by column: the chunk's largest candidate log-weight, the sum of its weights
 # relative to that maximum and of their squares, 1 if the chunk has a finite weight (its
@@ -168,6 +171,13 @@ class Settings(NamedTuple):
     average_drop: float  #: nats; <= 0: the per-step threshold only
     reset_alpha_fast: float
     reset_alpha_slow: float
+    kld: bool  #: KLD-sampling's resampling (estimators.compiled.techniques.kld_ancestors)
+    kld_bins: np.ndarray  #: (3,) bin widths over x, y, yaw
+    kld_min: int
+    kld_max: int
+    kld_batch: int
+    kld_epsilon: float
+    kld_z: float  #: the 1 - delta normal quantile
     gather_rows: np.ndarray  #: (k,) int64 rows of the survivors the motion kernel reads
 
 
@@ -413,17 +423,24 @@ class Scratch(NamedTuple):
     rooted: np.ndarray  #: (1,) int64: 1 while resampled survivors wait for their jitter
     probe: np.ndarray  #: (d + 2, probe) resetting's probe states
     reset_avg: np.ndarray  #: (3,) resetting's short- and long-term averages, their count
+    kld_keys: np.ndarray  #: (H, 3) int64 KLD-sampling's table of occupied bins
+    kld_used: np.ndarray  #: (H,) uint8 its occupied slots
+    kld_count: np.ndarray  #: (1,) int64 the count KLD-sampling drew
     er: np.ndarray  #: (d,) E[r]
     dl: np.ndarray  #: (d,) mean - ref (wrapped for angles)
     mean: np.ndarray  #: (d,) the weighted mean
 
 
-def scratch(n: int, geo: Geometry, probe: int = 1) -> Scratch:
-    """The :class:`Scratch` of ``n`` particles (and ``probe`` probe states)."""
+def scratch(n: int, geo: Geometry, probe: int = 1, kld_max: int = 0) -> Scratch:
+    """The :class:`Scratch` of ``n`` particles (``probe`` probe states; room for
+    ``kld_max`` ancestors and their bins)."""
+    table = 2
+    while table < 2 * kld_max:
+        table *= 2
     chunks = (n + CHUNK - 1) // CHUNK
     return Scratch(
         lc=np.empty(n),
-        anc=np.zeros(n, dtype=np.int64),
+        anc=np.zeros(max(n, kld_max), dtype=np.int64),
         tab=np.empty(n, dtype=np.int64),
         wsub=np.empty(n),
         sums=np.empty((chunks, geo.width)),
@@ -436,6 +453,9 @@ def scratch(n: int, geo: Geometry, probe: int = 1) -> Scratch:
         rooted=np.zeros(1, dtype=np.int64),
         probe=np.zeros((geo.d + 2, probe)),
         reset_avg=np.array([np.nan, np.nan, 0.0]),
+        kld_keys=np.zeros((table, 3), dtype=np.int64),
+        kld_used=np.zeros(table, dtype=np.uint8),
+        kld_count=np.zeros(1, dtype=np.int64),
         er=np.empty(geo.d),
         dl=np.empty(geo.d),
         mean=np.empty(geo.d),
@@ -573,7 +593,13 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
         uniform_lw = False
         if cfg.threshold <= 0.0 or sample_size < cfg.threshold * n:
             tab = w.tab
-            if resampler == rs.RESIDUAL:
+            if cfg.kld:
+                TABLES(lc, w.offs, w.fac, inv, tab)
+                w.kld_count[0] = kld_ancestors(
+                    P, geo, cfg, lc, tab, streams[chunks], anc, w.kld_keys, w.kld_used
+                )
+                flags |= FLAG_KLD
+            elif resampler == rs.RESIDUAL:
                 wn = np.empty(n)
                 for i in range(n):
                     v = new_lw[i]
@@ -687,6 +713,8 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
             break
         if flags & FLAG_INJECT:
             break
+        if flags & FLAG_KLD:  # the caller gathers w.kld_count survivors into new buffers
+            return k, P, Q, lw, cand, uniform_lw, lw_off
     if pending:  # the caller sees the resampled particles
         GATHER(P, Q, w.anc, geo, w.rooted[0] != 0, cfg.reg_dims, w.root, buf.streams)
         w.rooted[0] = 0

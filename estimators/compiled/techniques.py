@@ -23,6 +23,12 @@ sums); :func:`reset_trigger` applies the per-step threshold and the averaged tri
 its averages kept in a small array. The draws come from the engine's extra stream. When
 the test fires the kernel returns before the update, and the filter replaces particles and
 finishes that step on the numpy path's code.
+
+KLD-sampling (:mod:`estimators.kld`): at a resampling, :func:`kld_ancestors` draws the
+ancestors i.i.d. from the weights until the bound of Fox's rule for the occupied pose bins is
+met (a hash table of the bins, the draws from the extra stream) and the kernel returns; the
+filter gathers the survivors into buffers of the new count (roughening them on the numpy
+path's code when regularisation is on, since its bandwidth depends on the count).
 """
 
 from __future__ import annotations
@@ -32,7 +38,9 @@ import math
 import numpy as np
 
 from estimators.compiled.dispatch import row_invert, row_loglik
+from estimators.compiled.resample import bucket_search
 from estimators.compiled.streams import draw_chunk
+from estimators.compiled.streams import next_uniform as st_uniform
 from models.kernels.common import kernel, wrap_floor
 from models.kernels.vmath import vsincos
 
@@ -193,3 +201,55 @@ def reset_probe(lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, cloud_fit
         if ll[j] > -np.inf:
             s += math.exp(ll[j] - m)
     return m + math.log(s) - math.log(probe) - cloud_fit
+
+
+@kernel
+def kld_bound(k, epsilon, z):
+    """:func:`estimators.kld.kld_bound` with ``z`` the ``1 - delta`` normal quantile."""
+    if k <= 1:
+        return 1
+    a = 2.0 / (9.0 * (k - 1))
+    b = 1.0 - a + math.sqrt(a) * z
+    return int(math.ceil((k - 1) / (2.0 * epsilon) * b * b * b))  # noqa: RUF046 (numba)
+
+
+@kernel
+def kld_ancestors(P, geo, cfg, gc, tab, st, anc, keys, used):
+    """KLD-sampling's ancestors (:meth:`estimators.kld.KLDSampling.resample`): multinomial
+    draws from the global cumulative weights ``gc`` (bucket table ``tab``; uniforms from the
+    stream ``st``) in batches of ``kld_batch``, each ancestor's pose binned on the
+    ``kld_bins`` grid, until the count reaches ``max(kld_min, n(k))`` for the ``k`` occupied
+    bins or ``kld_max``. ``keys`` ``(H, 3)`` and ``used`` ``(H,)`` are an open-addressing
+    table of the occupied bins (``H`` a power of two above ``kld_max``). Returns the count;
+    the ancestors are ``anc[:count]``."""
+    n = P.shape[1]
+    h = used.shape[0]
+    mask = h - 1
+    for i in range(h):
+        used[i] = 0
+    occupied = 0
+    count = 0
+    n_max = cfg.kld_max
+    while count < n_max:
+        stop = min(count + cfg.kld_batch, n_max)
+        for j in range(count, stop):
+            a = bucket_search(gc, tab, n, st_uniform(st))
+            anc[j] = a
+            bx = np.int64(math.floor(P[geo.ix, a] / cfg.kld_bins[0]))
+            by = np.int64(math.floor(P[geo.iy, a] / cfg.kld_bins[1]))
+            bz = np.int64(math.floor(P[geo.iyaw, a] / cfg.kld_bins[2]))
+            slot = (bx * 73856093 ^ by * 19349663 ^ bz * 83492791) & mask
+            while used[slot] and not (
+                keys[slot, 0] == bx and keys[slot, 1] == by and keys[slot, 2] == bz
+            ):
+                slot = (slot + 1) & mask
+            if not used[slot]:
+                used[slot] = 1
+                keys[slot, 0] = bx
+                keys[slot, 1] = by
+                keys[slot, 2] = bz
+                occupied += 1
+        count = stop
+        if count >= max(cfg.kld_min, kld_bound(occupied, cfg.kld_epsilon, cfg.kld_z)):
+            break
+    return count
