@@ -241,8 +241,8 @@ _INTROS = {
         "UTIAS MRCLAM sub-dataset 6, robots 1-5 (`experiment=mrclam`, see "
         "[the real datasets](../how-to/real-datasets.md)): one noise setting for all robots, "
         "known start at the first ground-truth pose, the odometry calibrated with the preset's "
-        "delay and distance scale (`dataset.odometry_delay`, `motion.scale_v`), scored where Vicon truth exists, no alignment. Particle filters: mean ± sd over the "
-        "seeds.",
+        "delay and distance scale (`dataset.odometry_delay`, `motion.scale_v`), scored where "
+        "Vicon truth exists, no alignment. Particle filters: mean ± sd over the seeds.",
     ),
 }
 
