@@ -35,6 +35,7 @@ from estimators.extraction import Extractor, max_weight
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
+from estimators.resetting import Resetting, can_invert
 from estimators.weights import normalize
 from models.base import (
     CompilableMeasurement,
@@ -88,6 +89,19 @@ class Plan(NamedTuple):
     candidates: int
 
 
+def reset_kernel(measurement: Any) -> bool:
+    """Whether the measurement model's kernel can draw resetting's states (an ``invert``
+    kernel in :mod:`models.kernels.table`; imports numba)."""
+    if not isinstance(measurement, CompilableMeasurement):
+        return False
+    qk = measurement.measurement_kernel()
+    if qk is None:
+        return False
+    from estimators.compiled import dispatch
+
+    return dispatch.has_invert(qk.model)
+
+
 def _plan(
     motion: MotionModel, measurement: MeasurementModel, resampler: Any, extractor: Any
 ) -> Plan:
@@ -123,7 +137,11 @@ class CompiledParticleFilter:
     update in Python between compiled calls; its augmented-MCL averages are tracked by the
     kernel, which returns after each step that injects random particles. ``regularisation``
     (without ``shrink``) roughens the survivors of each resampling in the kernel
-    (:mod:`estimators.compiled.techniques`).
+    (:mod:`estimators.compiled.techniques`). ``resetting``'s initialisation from the first
+    measurement after an unknown start runs that one step on the numpy path's code
+    (:meth:`_numpy_step`) between compiled calls; its per-update test (``reset=True``) runs
+    in the kernel, which returns before the update of a step where it fires, and the reset and
+    the rest of that step run on the numpy path's code (:meth:`_reset_step`).
     """
 
     motion: MotionModel
@@ -134,6 +152,7 @@ class CompiledParticleFilter:
     resample_threshold: float | None = None
     recovery: Recovery | None = None
     regularisation: Regularisation | None = None
+    resetting: Resetting | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -149,6 +168,17 @@ class CompiledParticleFilter:
                     "compiled=true: no compiled kernel for pf.regularisation.shrink"
                 )
             reg.inflate(np.eye(self.state_space.dim), 1, self.state_space)  # checks dims
+        rst = self.resetting
+        if rst is not None and rst.reset and not reset_kernel(self.measurement):
+            raise EstimationError(
+                "compiled=true: no compiled kernel for pf.resetting.reset with "
+                f"{type(self.measurement).__name__}"
+            )
+        if rst is not None and rst.active and not can_invert(self.measurement):
+            raise EstimationError(
+                f"resetting needs a measurement model that can invert its measurement; "
+                f"{type(self.measurement).__name__} has no invert()"
+            )
 
     # -- which kernels, and compiling them ------------------------------------------------------
 
@@ -227,6 +257,10 @@ class CompiledParticleFilter:
         tag = step.record_tag(plan.motion, plan.measurement, plan.likelihood)
         return step.episode(self.variant, tag)
 
+    def _probe(self) -> int:
+        rst = self.resetting
+        return rst.probe if rst is not None and rst.reset else 1
+
     def _geometry(self, step: Any) -> Any:
         ss = self.state_space
         return step.geometry(ss.dim, ss.pose_indices, ss.angle_indices)
@@ -248,6 +282,8 @@ class CompiledParticleFilter:
         d = self.state_space.dim
         dims = list(range(d)) if reg is None or reg.dims is None else list(reg.dims)
         reg_h = 0.0 if reg is None else reg.bandwidth(self.num_particles, len(dims))
+        rst = self.resetting
+        reset = rst is not None and rst.reset
         return step.Settings(
             resampler=resample.RESAMPLER_CODES[plan.resampler],
             threshold=0.0 if self.resample_threshold is None else float(self.resample_threshold),
@@ -260,6 +296,12 @@ class CompiledParticleFilter:
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
             reg_h=float(reg_h),
             reg_dims=np.array(dims, dtype=np.int64),
+            reset=reset,
+            reset_threshold=float(rst.threshold) if rst is not None else 0.0,
+            heading_std=float(rst.heading_std) if rst is not None else 0.0,
+            average_drop=float(rst.average_drop or 0.0) if rst is not None else 0.0,
+            reset_alpha_fast=float(rst.alpha_fast) if rst is not None else 0.0,
+            reset_alpha_slow=float(rst.alpha_slow) if rst is not None else 0.0,
             gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
@@ -326,6 +368,8 @@ class CompiledParticleFilter:
         self._rng = rng
         if self.recovery is not None:
             self.recovery.reset()
+        if self.resetting is not None:
+            self.resetting.start(prior.kind == "unknown")
         particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         p = np.empty((d + 2, n))
         self._state = EngineState(
@@ -336,7 +380,7 @@ class CompiledParticleFilter:
             streams=streams.new_streams(rng, streams.n_chunks(n) + 1),
             ref=self.state_space.weighted_mean(particles, np.full(n, 1.0 / n)),
             avg=np.full(2, np.nan),
-            scratch=step.scratch(n, self._geometry(step)),
+            scratch=step.scratch(n, self._geometry(step), self._probe()),
         )
         self._write_particles(particles)
 
@@ -392,13 +436,23 @@ class CompiledParticleFilter:
             ctrl_start = np.zeros(n_steps + 1, dtype=np.int64)
             np.cumsum([c.shape[0] for c in parts], out=ctrl_start[1:])
             ctrl_data = np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros((0, 3))
-        rs_ = [np.asarray(r, dtype=np.float64) for r in rows]
-        nonempty = [
-            r.reshape(r.shape[0], -1) if r.ndim == 2 else r.reshape(1, -1) for r in rs_ if r.size
-        ]
-        counts = [0 if r.size == 0 else (r.shape[0] if r.ndim == 2 else 1) for r in rs_]
+        # One Python pass over the steps (this is most of a 1000-particle run's Python time).
+        f64 = np.dtype(np.float64)
+        rs_ = [r if type(r) is np.ndarray and r.dtype == f64 else np.asarray(r, f64) for r in rows]
+        nonempty = []
+        counts = []
+        for r in rs_:
+            if r.size == 0:
+                counts.append(0)
+            elif r.ndim == 2:
+                nonempty.append(r)
+                counts.append(r.shape[0])
+            else:
+                nonempty.append(r.reshape(1, -1))
+                counts.append(1)
         row_start = np.zeros(n_steps + 1, dtype=np.int64)
-        np.cumsum(counts, out=row_start[1:])
+        row_start[1:] = counts
+        np.cumsum(row_start, out=row_start)
         row_data = np.ascontiguousarray(np.concatenate(nonempty)) if nonempty else np.zeros((0, 1))
         if self._plan.check_rows is not None and row_data.shape[0]:
             self._plan.check_rows(row_data)
@@ -450,6 +504,19 @@ class CompiledParticleFilter:
             else:
                 k1 = n_steps
             t0 = time.perf_counter()
+            k_py = self._numpy_step_at(raw_rows, k, k1)
+            if k_py == k:
+                control = controls[k]
+                recovered[k] = self._numpy_step(k, float(dt[k]), control, raw_rows[k], out)
+                step_time[k] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k % snapshot_every == 0 or k == n_steps - 1):
+                    snapshots[k] = self.snapshot()
+                if progress is not None:
+                    progress(k)
+                k += 1
+                continue
+            k1 = k_py
             buf = step.Buffers(
                 P=s.P, Q=s.Q, lw=s.lw, cand=s.cand, streams=s.streams, ref=s.ref, avg=s.avg
             )
@@ -458,20 +525,32 @@ class CompiledParticleFilter:
                 inputs, out, k, k1, s.uniform, float(s.lw_off),
             )  # fmt: skip
             k_next = int(k_next)
-            last = k_next - 1
-            flags = int(out.flags[last])
-            if flags & step.FLAG_RECOVERED:
-                self._last_rows = raw_rows[last]
-                self._after_degenerate()
-            if flags & step.FLAG_INJECT:
-                recovered[last] = self._inject(out.means[last])
-            step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
-            prep = 0.0
-            if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
-                snapshots[last] = self.snapshot()
-            if progress is not None:
-                for j in range(k, k_next):
-                    progress(j)
+            if k_next > k:
+                last = k_next - 1
+                flags = int(out.flags[last])
+                if flags & step.FLAG_RECOVERED:
+                    self._last_rows = raw_rows[last]
+                    self._after_degenerate()
+                if flags & step.FLAG_INJECT:
+                    recovered[last] = self._inject(out.means[last])
+                step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
+                t0 = time.perf_counter()
+                prep = 0.0
+                if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
+                    snapshots[last] = self.snapshot()
+                if progress is not None:
+                    for j in range(k, k_next):
+                        progress(j)
+            if k_next < k1 and out.flags[k_next] & step.FLAG_RESET:
+                # Resetting's test fired before this step's update: finish it on numpy.
+                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out)
+                step_time[k_next] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k_next % snapshot_every == 0 or k_next == n_steps - 1):
+                    snapshots[k_next] = self.snapshot()
+                if progress is not None:
+                    progress(k_next)
+                k_next += 1
             k = k_next
         flags_all = out.flags
         return EpisodeArrays(
@@ -485,6 +564,89 @@ class CompiledParticleFilter:
             step_time=step_time,
             snapshots=snapshots,
         )
+
+    # -- the steps that run on the numpy path's code ------------------------------------------
+
+    def _numpy_step_at(self, rows: Sequence[np.ndarray], k0: int, k1: int) -> int:
+        """The first step in ``k0 .. k1-1`` that runs on the numpy path's code (``k1`` if
+        none): the first step with measurement rows while resetting's initialisation is
+        pending."""
+        rst = self.resetting
+        if rst is None or not rst._pending_init:
+            return k1
+        for j in range(k0, k1):
+            if rows[j].size:
+                return j
+        return k1
+
+    def _numpy_twin(self) -> Any:
+        from estimators.particle_filter import ParticleFilter
+
+        return ParticleFilter(
+            motion=self.motion,
+            measurement=self.measurement,
+            num_particles=self.num_particles,
+            resampler=self.resampler,
+            extractor=self.extractor,
+            resample_threshold=self.resample_threshold,
+            regularisation=self.regularisation,
+            resetting=self.resetting,
+        )
+
+    def _numpy_step(
+        self, k: int, dt: float, control: FloatArray, rows: FloatArray, out: Any
+    ) -> bool:
+        """Step ``k`` by :meth:`estimators.particle_filter.ParticleFilter.step` on this
+        filter's belief and generator (outputs into ``out``; see :meth:`_adopt`)."""
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        twin._particles, twin._log_weights = particles, lw
+        return self._adopt(k, twin, twin.step(dt, control, rows), rows, out)
+
+    def _reset_step(self, k: int, rows: FloatArray, out: Any) -> bool:
+        """Step ``k`` after resetting's test fired in the kernel (the particles are moved, the
+        weights the prior ones): the reset (:meth:`estimators.resetting.Resetting.replace`) and
+        the rest of the step on the numpy path's code, from the run's generator."""
+        rst = self.resetting
+        assert rst is not None
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        ll = self.measurement.log_likelihood(rows, particles)
+        new, ll = rst.replace(particles, ll, rows, self.measurement, self.state_space, self._rng)
+        twin._particles, twin._log_weights = new, lw
+        return self._adopt(k, twin, twin._update(ll, rows, True), rows, out)
+
+    def _adopt(self, k: int, twin: Any, o: StepOutput, rows: FloatArray, out: Any) -> bool:
+        """Take the belief and the outputs of step ``k`` the numpy ``twin`` ran; then this
+        filter's recovery, as after a compiled step. Returns whether augmented MCL injected."""
+        from estimators.compiled import step as engine
+
+        self.set_belief(twin._particles, twin._log_weights)
+        out.means[k] = o.mean
+        out.covs[k] = o.cov
+        out.ess[k] = o.ess
+        out.ll[k] = o.log_likelihood
+        flags = engine.FLAG_UPDATED if o.updated else 0
+        flags |= engine.FLAG_RESAMPLED if o.resampled else 0
+        flags |= engine.FLAG_RECOVERED if o.recovered else 0
+        out.flags[k] = flags
+        if o.recovered and not o.updated:
+            self._last_rows = rows
+            self._after_degenerate()
+        rec = self.recovery
+        if rec is None or not rec.inject or not o.updated:
+            return False
+        avg = self._s.avg  # augmented MCL's averages, updated as the kernel does
+        if avg[0] == avg[0]:
+            avg[0] += rec.alpha_slow * (o.log_likelihood - avg[0])
+            avg[1] += rec.alpha_fast * (o.log_likelihood - avg[1])
+        else:
+            avg[:] = o.log_likelihood
+        if o.resampled and avg[0] - avg[1] > rec.min_drop:
+            return self._inject(o.mean)
+        return False
 
     # -- the recovery hooks (Python, between compiled calls) ------------------------------------
 
