@@ -102,12 +102,15 @@ def test_bad_values_are_one_clear_config_error(override: str, message: str) -> N
 
 
 def test_mrclam_preset_adapts_the_count_from_the_configured_particles() -> None:
-    """KLD-sampling between ``particles`` (the floor, whatever it is set to) and 10000."""
+    """KLD-sampling between ``particles`` (the floor, whatever it is set to) and 10000, on the
+    compiled path; the initialisation from the first landmark rows after an unknown start."""
     root = shared_data("MRCLAM_Dataset6")
     for n in (1000, 2500):
         base = ["experiment=mrclam", f"dataset.root={root}", "dataset.duration=5"]
-        cfg = compose([*base, "estimator=pf", f"particles={n}"])
-        pf = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
-        assert isinstance(pf, ParticleFilter) and pf.kld is not None
-        assert (pf.kld.min_particles, pf.kld.max_particles) == (n, 10000)
-        assert pf.resetting is not None and pf.resetting.init_fraction == 1.0
+        for start in ("known", "unknown"):
+            cfg = compose([*base, "estimator=pf", f"particles={n}", f"start={start}"])
+            pf = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+            assert isinstance(pf, CompiledParticleFilter) and pf.kld is not None
+            assert (pf.kld.min_particles, pf.kld.max_particles) == (n, 10000)
+            if start == "unknown":
+                assert pf.resetting is not None and pf.resetting.init_fraction == 1.0
