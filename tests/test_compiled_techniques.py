@@ -527,3 +527,30 @@ def test_kld_run_same_seed_same_run_whatever_the_threads_or_calls(
     assert_same(go(whole=False), one)
     monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
     assert_same(go(), one)
+
+
+def test_compiled_resets_statistically_equal_to_numpy() -> None:
+    """A cloud 1 m off the truth, 30 readings, per-step and averaged triggers: on both paths
+    exactly one reset (at the first reading) on each of 12 seeds, and the mean position
+    error over the readings agrees within 4 standard errors (measured: 0.053 +- 0.014 m
+    compiled, 0.048 +- 0.013 m numpy)."""
+
+    def go(compiled: bool, seed: int) -> tuple[int, float]:
+        pf = _lidar_pf(Resetting(reset=True, threshold=20.0, average_drop=3.0), compiled)
+        rng = np.random.default_rng(seed)
+        pf.reset(Prior(kind="known", pose=TRUTH[0, :3]), rng)
+        offset = TRUTH + np.array([1.0, 0, 0, 0])
+        pf.set_belief(offset + 0.02 * rng.standard_normal((500, 4)) * [1, 1, 0, 0], np.zeros(500))
+        resets, errors = 0, []
+        for _ in range(30):
+            z = pf.measurement.predict(TRUTH, None) + 0.02 * rng.standard_normal((1, 2))
+            out = pf.step(0.0, np.array([0.2, 0, 0]), z)
+            resets += int(out.recovered)
+            errors.append(float(np.hypot(*(out.mean[:2] - TRUTH[0, :2]))))
+        return resets, float(np.mean(errors))
+
+    c = np.array([go(True, s) for s in range(12)])
+    n = np.array([go(False, s) for s in range(100, 112)])
+    assert np.all(c[:, 0] == 1) and np.all(n[:, 0] == 1)
+    se = np.sqrt(c[:, 1].var(ddof=1) / 12 + n[:, 1].var(ddof=1) / 12)
+    assert abs(c[:, 1].mean() - n[:, 1].mean()) < 4 * se, (c, n)
