@@ -91,8 +91,8 @@ class ParticleFilter:
     Notes
     -----
     All default to off, which is the report's filter. The compiled path runs regularisation
-    (without ``shrink``), resetting (resets with the pylon models) and KLD-sampling too
-    (:func:`estimators.compiled.make_particle_filter`); a filter with tempering or the
+    (without ``shrink``), resetting (resets with the pylon models), KLD-sampling and
+    tempering too (:func:`estimators.compiled.make_particle_filter`); a filter with the
     proposal runs here.
     """
 

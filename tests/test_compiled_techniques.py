@@ -20,6 +20,7 @@ from estimators.kld import KLDSampling
 from estimators.regularisation import Regularisation
 from estimators.resetting import Resetting
 from estimators.run import FilterResult
+from estimators.tempering import Tempering
 from eval.runner import make_rng
 from models.errors import EstimationError
 from models.measurement import LidarFrameMeasurement
@@ -554,3 +555,66 @@ def test_compiled_resets_statistically_equal_to_numpy() -> None:
     assert np.all(c[:, 0] == 1) and np.all(n[:, 0] == 1)
     se = np.sqrt(c[:, 1].var(ddof=1) / 12 + n[:, 1].var(ddof=1) / 12)
     assert abs(c[:, 1].mean() - n[:, 1].mean()) < 4 * se, (c, n)
+
+
+# -- tempering ----------------------------------------------------------------------------------
+
+
+def tempering_draws(pc: Any, pn: Any, scheme: str) -> None:
+    """As :func:`both_draws`, the compiled filter's generator past the predict draws (the
+    kernel made them): a tempered update on the numpy path's code then draws what the numpy
+    filter's does."""
+    both_draws(pc, pn, scheme)
+    pc._rng.iz = pc._rng.Z.shape[0]
+    pc._rng.iu = pc._rng.U.shape[0]
+
+
+@pytest.mark.parametrize("reg", [None, Regularisation(scale=0.8)])
+def test_tempering_identical_to_numpy_with_the_same_draws(
+    reg: Regularisation | None, short_episode: Episode, monkeypatch: Any
+) -> None:
+    """A spread cloud meets a 0.1 m likelihood: the kernel returns before each update that
+    needs tempering and the stages run on the numpy path's code; fed the same draws every
+    output and the particles agree with the numpy path's, and the first update is tempered
+    (its ESS is above the one-stage update's)."""
+    kw = {
+        "resampler": resampling.systematic,
+        "extractor": ex.mean,
+        "regularisation": reg,
+        "tempering": Tempering(ess_fraction=0.5),
+    }
+    pc, pn = make_pf(3000, True, **kw), make_pf(3000, False, **kw)
+    assert isinstance(pc, CompiledParticleFilter) and isinstance(pn, ParticleFilter)
+    monkeypatch.setattr("tests.test_compiled.same_draws", tempering_draws)
+    compare_pair(pc, pn, steps_of(short_episode, 6), "systematic", BOX_PRIOR)
+    dt, u, rows = steps_of(short_episode, 1)[0]
+    plain = make_pf(3000, True, resampler=resampling.systematic)
+    for pf in (plain, pc):
+        pf.reset(BOX_PRIOR, np.random.default_rng(4))
+    assert pc.step(dt, u, rows).ess > 5 * plain.step(dt, u, rows).ess
+
+
+def test_factory_compiles_tempering() -> None:
+    assert isinstance(make_pf(100, "auto", tempering=Tempering()), CompiledParticleFilter)
+
+
+def test_tempered_run_same_seed_same_run_whatever_the_threads_or_calls(
+    short_episode: Episode,
+) -> None:
+    n = engine.PARALLEL_MIN + 3000
+
+    def go(whole: bool = True) -> FilterResult:
+        return run(  # type: ignore[no-any-return]
+            short_episode, n, 5, whole=whole, steps=15, tempering=Tempering()
+        )
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = go()
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = go()
+    finally:
+        numba.set_num_threads(before)
+    assert_same(one, many)
+    assert_same(go(whole=False), one)

@@ -21,9 +21,10 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   compiled calls, and its per-update test runs in the kernel for measurement models with an
   ``invert`` kernel (the pylon models), the rare step where it fires finishing on the numpy
   path's code; KLD-sampling draws its ancestors and count in the kernel, the survivors
-  gathered into buffers of the new count between compiled calls. Tempering and the
-  linearised proposal (and resets with a model without an invert kernel) have no kernels: a
-  filter that uses one of them runs on the numpy path.
+  gathered into buffers of the new count between compiled calls; tempering's test runs in
+  the kernel, the stages of an update that needs them on the numpy path's code. The
+  linearised proposal (and resets with a model without an invert kernel) has no kernel: a
+  filter that uses it runs on the numpy path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
 one-line error naming the part without a kernel), ``False`` is numpy. The two paths draw
@@ -124,13 +125,16 @@ def compiled_technique(name: str, value: Any, measurement: Any = None) -> bool:
     """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
     compiled engine: regularisation without ``shrink``; resetting (its initialisation from the
     first measurement with any measurement model, its per-update resets with a measurement
-    model whose kernel can invert the measurement: the pylon models); KLD-sampling."""
+    model whose kernel can invert the measurement: the pylon models); KLD-sampling;
+    tempering."""
     if name == "regularisation":
         return isinstance(value, Regularisation) and not value.shrink
     if name == "resetting":
         if not isinstance(value, Resetting):
             return False
         return not value.reset or reset_kernel(measurement)
+    if name == "tempering":
+        return isinstance(value, Tempering)
     return name == "kld" and isinstance(value, KLDSampling)
 
 
@@ -198,6 +202,7 @@ def make_particle_filter(
             regularisation=regularisation,
             resetting=None if inert_reset else resetting,
             kld=kld,
+            tempering=tempering,
         )
     if compiled is True:
         raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")

@@ -38,6 +38,7 @@ from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
 from estimators.resetting import Resetting, can_invert
+from estimators.tempering import Tempering
 from estimators.weights import normalize
 from models.base import (
     CompilableMeasurement,
@@ -145,7 +146,9 @@ class CompiledParticleFilter:
     in the kernel, which returns before the update of a step where it fires, and the reset and
     the rest of that step run on the numpy path's code (:meth:`_reset_step`). ``kld`` draws
     each resampling's ancestors and count in the kernel, which returns; the survivors are
-    gathered into buffers of the new count here (:meth:`_kld_gather`).
+    gathered into buffers of the new count here (:meth:`_kld_gather`). ``tempering``: the
+    kernel returns before the update of a step that needs it, and that update runs on the
+    numpy path's code (:meth:`_reset_step`).
     """
 
     motion: MotionModel
@@ -158,6 +161,7 @@ class CompiledParticleFilter:
     regularisation: Regularisation | None = None
     resetting: Resetting | None = None
     kld: KLDSampling | None = None
+    tempering: Tempering | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -331,6 +335,9 @@ class CompiledParticleFilter:
             kld_batch=int(kld.batch) if kld is not None else 1,
             kld_epsilon=float(kld.epsilon) if kld is not None else 1.0,
             kld_z=float(ndtri(1.0 - kld.delta)) if kld is not None else 0.0,
+            temper_fraction=(
+                float(self.tempering.ess_fraction) if self.tempering is not None else 0.0
+            ),
             gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
@@ -595,9 +602,11 @@ class CompiledParticleFilter:
                 if progress is not None:
                     for j in range(k, k_next):
                         progress(j)
-            if k_next < k1 and out.flags[k_next] & step.FLAG_RESET:
-                # Resetting's test fired before this step's update: finish it on numpy.
-                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out)
+            if k_next < k1 and out.flags[k_next] & (step.FLAG_RESET | step.FLAG_TEMPER):
+                # Resetting's test fired, or tempering is needed, before this step's update:
+                # finish the step on the numpy path's code.
+                reset = bool(out.flags[k_next] & step.FLAG_RESET)
+                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out, reset)
                 counts[k_next] = self.count
                 step_time[k_next] = time.perf_counter() - t0 + prep
                 prep = 0.0
@@ -668,6 +677,7 @@ class CompiledParticleFilter:
             regularisation=self.regularisation,
             resetting=self.resetting,
             kld=self.kld,
+            tempering=self.tempering,
         )
 
     def _numpy_step(
@@ -681,19 +691,24 @@ class CompiledParticleFilter:
         twin._particles, twin._log_weights = particles, lw
         return self._adopt(k, twin, twin.step(dt, control, rows), rows, out)
 
-    def _reset_step(self, k: int, rows: FloatArray, out: Any) -> bool:
-        """Step ``k`` after resetting's test fired in the kernel (the particles are moved, the
-        weights the prior ones): the reset (:meth:`estimators.resetting.Resetting.replace`) and
-        the rest of the step on the numpy path's code, from the run's generator."""
-        rst = self.resetting
-        assert rst is not None
+    def _reset_step(self, k: int, rows: FloatArray, out: Any, reset: bool = True) -> bool:
+        """Step ``k`` after the kernel returned before its update (the particles are moved,
+        the weights the prior ones): with ``reset`` the reset
+        (:meth:`estimators.resetting.Resetting.replace`), then the update (tempered if
+        needed) and the rest of the step on the numpy path's code, from the run's
+        generator."""
         twin = self._numpy_twin()
         particles, lw = self.belief()
         twin._rng = self._rng
         ll = self.measurement.log_likelihood(rows, particles)
-        new, ll = rst.replace(particles, ll, rows, self.measurement, self.state_space, self._rng)
-        twin._particles, twin._log_weights = new, lw
-        return self._adopt(k, twin, twin._update(ll, rows, True), rows, out)
+        if reset:
+            rst = self.resetting
+            assert rst is not None
+            particles, ll = rst.replace(
+                particles, ll, rows, self.measurement, self.state_space, self._rng
+            )
+        twin._particles, twin._log_weights = particles, lw
+        return self._adopt(k, twin, twin._update(ll, rows, reset), rows, out)
 
     def _adopt(self, k: int, twin: Any, o: StepOutput, rows: FloatArray, out: Any) -> bool:
         """Take the belief and the outputs of step ``k`` the numpy ``twin`` ran; then this

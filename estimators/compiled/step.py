@@ -104,6 +104,9 @@ FLAG_RESAMPLED, FLAG_UPDATED, FLAG_RECOVERED, FLAG_INJECT = 1, 2, 4, 8
 FLAG_RESET = 16
 #: KLD-sampling drew ``Scratch.kld_count`` ancestors: the kernel returned without gathering.
 FLAG_KLD = 32
+#: Tempering is needed (the update would drop the ESS below its target): the kernel returned
+#: after the step's first pass, before its update.
+FLAG_TEMPER = 64
 
 # Chunk sums, by column: the chunk's largest candidate log-weight, the sum of its weights
 # relative to that maximum and of their squares, 1 if the chunk has a finite weight (its
@@ -178,6 +181,7 @@ class Settings(NamedTuple):
     kld_batch: int
     kld_epsilon: float
     kld_z: float  #: the 1 - delta normal quantile
+    temper_fraction: float  #: tempering's ESS target as a fraction of N (0: off)
     gather_rows: np.ndarray  #: (k,) int64 rows of the survivors the motion kernel reads
 
 
@@ -654,6 +658,26 @@ def _cloud_fit(sums, chunks):
     return m_all + math.log(total)
 
 
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _tempering_needed(sums, chunks, target):
+    """Whether the step's candidate weights (finite) have an ESS below ``target``
+    (:meth:`estimators.tempering.Tempering.needed`), from the chunk sums."""
+    m_all = -np.inf
+    for c in range(chunks):
+        if sums[c, COL_MAX] > m_all:
+            m_all = sums[c, COL_MAX]
+    if not (m_all > -np.inf and m_all < np.inf):
+        return False
+    total = 0.0
+    total_sq = 0.0
+    for c in range(chunks):
+        if sums[c, COL_MAX] > -np.inf:
+            f = math.exp(sums[c, COL_MAX] - m_all)
+            total += f * sums[c, COL_TOTAL]
+            total_sq += f * f * sums[c, COL_TOTAL_SQ]
+    return total * total / total_sq < target
+
+
 def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_lw, lw_off):
     """Steps ``k0 .. k1-1`` (see the module docstring): per step the motion kernel's
     ``prepare``, pass 1 (:func:`predict_weigh`, the only part specialised for the models) and
@@ -665,8 +689,9 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
     dropped: the weights stay as they were and the step is flagged recovered; with
     ``cfg.stop_on_degenerate`` the kernel returns after that step so the caller can run a
     recovery hook before resuming. It also returns after a step flagged ``FLAG_INJECT``, and
-    before the update of a step where resetting's test fires (``FLAG_RESET``; the returned
-    step is that one, its particles moved, its weights the prior ones).
+    before the update of a step where resetting's test fires (``FLAG_RESET``) or that needs
+    tempering (``FLAG_TEMPER``): the returned step is that one, its particles moved, its
+    weights the prior ones.
     """
     P = buf.P
     Q = buf.Q
@@ -699,6 +724,12 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
                 cfg.reset_alpha_slow, w.reset_avg,
             ):  # fmt: skip
                 out.flags[k] = FLAG_RESET
+                return k, P, Q, lw, cand, uniform_lw, lw_off
+        if cfg.temper_fraction > 0.0 and rows.shape[0] > 0:
+            n = P.shape[1]
+            chunks = (n + CHUNK - 1) // CHUNK
+            if _tempering_needed(w.sums, chunks, cfg.temper_fraction * n):
+                out.flags[k] = FLAG_TEMPER
                 return k, P, Q, lw, cand, uniform_lw, lw_off
         flags, uniform_lw, lw_off = FINISH(
             geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
