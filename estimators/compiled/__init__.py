@@ -14,9 +14,15 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   ``candidates`` (``subtractive_exact`` runs on the numpy path);
 * the recovery's re-spread of a degenerate update runs in Python between compiled calls; its
   augmented-MCL injection is tracked by the kernel, which returns at each step that injects;
-* of the robustness techniques of the ``pf`` block, regularisation (without ``shrink``) runs
-  in the kernel (:mod:`~estimators.compiled.techniques`, :func:`compiled_technique`); the
-  others (tempering, KLD-sampling, resetting, the linearised proposal) have no kernels, and a
+* of the robustness techniques of the ``pf`` block (:func:`compiled_technique`),
+  regularisation (without ``shrink``) runs in the kernel
+  (:mod:`~estimators.compiled.techniques`); resetting's initialisation from the first
+  measurement after an unknown start runs that one step on the numpy path's code between
+  compiled calls, and its per-update test runs in the kernel for measurement models with an
+  ``invert`` kernel (the pylon models), the rare step where it fires finishing on the numpy
+  path's code; KLD-sampling draws its ancestors and count in the kernel, the survivors
+  gathered into buffers of the new count between compiled calls. Tempering and the
+  linearised proposal (and resets with a model without an invert kernel) have no kernels: a
   filter that uses one of them runs on the numpy path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
@@ -37,7 +43,7 @@ import functools
 from typing import Any
 
 from estimators import extraction, resampling
-from estimators.compiled.filter import CompiledParticleFilter
+from estimators.compiled.filter import CompiledParticleFilter, reset_kernel
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
@@ -114,12 +120,18 @@ def compiled_support(
     return None
 
 
-def compiled_technique(name: str, value: Any) -> bool:
+def compiled_technique(name: str, value: Any, measurement: Any = None) -> bool:
     """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
-    compiled engine: regularisation without ``shrink``."""
+    compiled engine: regularisation without ``shrink``; resetting (its initialisation from the
+    first measurement with any measurement model, its per-update resets with a measurement
+    model whose kernel can invert the measurement: the pylon models); KLD-sampling."""
     if name == "regularisation":
         return isinstance(value, Regularisation) and not value.shrink
-    return False
+    if name == "resetting":
+        if not isinstance(value, Resetting):
+            return False
+        return not value.reset or reset_kernel(measurement)
+    return name == "kld" and isinstance(value, KLDSampling)
 
 
 def make_particle_filter(
@@ -167,12 +179,13 @@ def make_particle_filter(
     inert_reset = resetting is not None and (
         not resetting.active or (start == "known" and not resetting.reset)
     )
+    detail = {"resetting": ".reset", "regularisation": ".shrink"}
     on = [
-        name
+        name + detail.get(name, "")
         for name, value in techniques.items()
         if value is not None
         and not (name == "resetting" and inert_reset)
-        and not compiled_technique(name, value)
+        and not compiled_technique(name, value, measurement)
     ]
     reason = None
     if compiled is not False:
@@ -180,7 +193,12 @@ def make_particle_filter(
         if reason is None and on:
             reason = f"pf.{', pf.'.join(on)} (these robustness techniques run on numpy)"
     if compiled is not False and reason is None:
-        return CompiledParticleFilter(**common, regularisation=regularisation)
+        return CompiledParticleFilter(
+            **common,
+            regularisation=regularisation,
+            resetting=None if inert_reset else resetting,
+            kld=kld,
+        )
     if compiled is True:
         raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")
     return ParticleFilter(**common, **techniques)

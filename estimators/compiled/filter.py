@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+from scipy.special import ndtri
 
 from estimators import extraction
 from estimators.base import (
@@ -32,9 +33,11 @@ from estimators.base import (
     check_particle_settings,
 )
 from estimators.extraction import Extractor, max_weight
+from estimators.kld import KLDSampling
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
+from estimators.resetting import Resetting, can_invert
 from estimators.weights import normalize
 from models.base import (
     CompilableMeasurement,
@@ -88,6 +91,19 @@ class Plan(NamedTuple):
     candidates: int
 
 
+def reset_kernel(measurement: Any) -> bool:
+    """Whether the measurement model's kernel can draw resetting's states (an ``invert``
+    kernel in :mod:`models.kernels.table`; imports numba)."""
+    if not isinstance(measurement, CompilableMeasurement):
+        return False
+    qk = measurement.measurement_kernel()
+    if qk is None:
+        return False
+    from estimators.compiled import dispatch
+
+    return dispatch.has_invert(qk.model)
+
+
 def _plan(
     motion: MotionModel, measurement: MeasurementModel, resampler: Any, extractor: Any
 ) -> Plan:
@@ -123,7 +139,13 @@ class CompiledParticleFilter:
     update in Python between compiled calls; its augmented-MCL averages are tracked by the
     kernel, which returns after each step that injects random particles. ``regularisation``
     (without ``shrink``) roughens the survivors of each resampling in the kernel
-    (:mod:`estimators.compiled.techniques`).
+    (:mod:`estimators.compiled.techniques`). ``resetting``'s initialisation from the first
+    measurement after an unknown start runs that one step on the numpy path's code
+    (:meth:`_numpy_step`) between compiled calls; its per-update test (``reset=True``) runs
+    in the kernel, which returns before the update of a step where it fires, and the reset and
+    the rest of that step run on the numpy path's code (:meth:`_reset_step`). ``kld`` draws
+    each resampling's ancestors and count in the kernel, which returns; the survivors are
+    gathered into buffers of the new count here (:meth:`_kld_gather`).
     """
 
     motion: MotionModel
@@ -134,6 +156,8 @@ class CompiledParticleFilter:
     resample_threshold: float | None = None
     recovery: Recovery | None = None
     regularisation: Regularisation | None = None
+    resetting: Resetting | None = None
+    kld: KLDSampling | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -149,6 +173,17 @@ class CompiledParticleFilter:
                     "compiled=true: no compiled kernel for pf.regularisation.shrink"
                 )
             reg.inflate(np.eye(self.state_space.dim), 1, self.state_space)  # checks dims
+        rst = self.resetting
+        if rst is not None and rst.reset and not reset_kernel(self.measurement):
+            raise EstimationError(
+                "compiled=true: no compiled kernel for pf.resetting.reset with "
+                f"{type(self.measurement).__name__}"
+            )
+        if rst is not None and rst.active and not can_invert(self.measurement):
+            raise EstimationError(
+                f"resetting needs a measurement model that can invert its measurement; "
+                f"{type(self.measurement).__name__} has no invert()"
+            )
 
     # -- which kernels, and compiling them ------------------------------------------------------
 
@@ -166,7 +201,17 @@ class CompiledParticleFilter:
         """``"parallel"`` from :data:`estimators.compiled.step.PARALLEL_MIN` particles on."""
         from estimators.compiled import step
 
-        return "parallel" if self.num_particles >= step.PARALLEL_MIN else "serial"
+        n = self.num_particles if self.kld is None else max(self.num_particles, self._kld_max)
+        return "parallel" if n >= step.PARALLEL_MIN else "serial"
+
+    @property
+    def _kld_max(self) -> int:
+        return 0 if self.kld is None else self.kld.max_particles
+
+    @property
+    def count(self) -> int:
+        """The current particle count (``num_particles`` unless KLD-sampling adapts it)."""
+        return int(self._s.P.shape[1])
 
     def _engine(self) -> Any:
         _tune_openmp()  # before numba loads its OpenMP layer (at the first parallel call)
@@ -227,6 +272,10 @@ class CompiledParticleFilter:
         tag = step.record_tag(plan.motion, plan.measurement, plan.likelihood)
         return step.episode(self.variant, tag)
 
+    def _probe(self) -> int:
+        rst = self.resetting
+        return rst.probe if rst is not None and rst.reset else 1
+
     def _geometry(self, step: Any) -> Any:
         ss = self.state_space
         return step.geometry(ss.dim, ss.pose_indices, ss.angle_indices)
@@ -247,7 +296,16 @@ class CompiledParticleFilter:
         reg = self.regularisation
         d = self.state_space.dim
         dims = list(range(d)) if reg is None or reg.dims is None else list(reg.dims)
-        reg_h = 0.0 if reg is None else reg.bandwidth(self.num_particles, len(dims))
+        # With KLD-sampling the bandwidth depends on each resampling's count: the survivors are
+        # roughened in Python (_kld_gather).
+        reg_h = (
+            0.0
+            if reg is None or self.kld is not None
+            else reg.bandwidth(self.num_particles, len(dims))
+        )
+        kld = self.kld
+        rst = self.resetting
+        reset = rst is not None and rst.reset
         return step.Settings(
             resampler=resample.RESAMPLER_CODES[plan.resampler],
             threshold=0.0 if self.resample_threshold is None else float(self.resample_threshold),
@@ -260,6 +318,19 @@ class CompiledParticleFilter:
             min_drop=float(rec.min_drop) if rec is not None else 0.0,
             reg_h=float(reg_h),
             reg_dims=np.array(dims, dtype=np.int64),
+            reset=reset,
+            reset_threshold=float(rst.threshold) if rst is not None else 0.0,
+            heading_std=float(rst.heading_std) if rst is not None else 0.0,
+            average_drop=float(rst.average_drop or 0.0) if rst is not None else 0.0,
+            reset_alpha_fast=float(rst.alpha_fast) if rst is not None else 0.0,
+            reset_alpha_slow=float(rst.alpha_slow) if rst is not None else 0.0,
+            kld=kld is not None,
+            kld_bins=np.array(kld.bin_size if kld is not None else (1.0, 1.0, 1.0)),
+            kld_min=int(kld.min_particles) if kld is not None else 0,
+            kld_max=int(kld.max_particles) if kld is not None else 0,
+            kld_batch=int(kld.batch) if kld is not None else 1,
+            kld_epsilon=float(kld.epsilon) if kld is not None else 1.0,
+            kld_z=float(ndtri(1.0 - kld.delta)) if kld is not None else 0.0,
             gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
@@ -286,7 +357,7 @@ class CompiledParticleFilter:
 
     def _log_weights(self) -> FloatArray:
         s = self._s
-        n = self.num_particles
+        n = self.count
         if s.uniform:
             return np.full(n, -np.log(n))
         return np.asarray(np.maximum(s.lw - s.lw_off, np.log(np.finfo(float).tiny)))
@@ -298,10 +369,12 @@ class CompiledParticleFilter:
     def set_belief(self, particles: FloatArray, log_weights: FloatArray) -> None:
         """Replace the belief; log-weights are normalised here."""
         p = np.asarray(particles, dtype=np.float64)
-        if p.shape != (self.num_particles, self.state_space.dim):
-            raise EstimationError(
-                f"set_belief: particles must be {(self.num_particles, self.state_space.dim)}"
-            )
+        d = self.state_space.dim
+        if self.kld is not None and p.ndim == 2 and p.shape[0] >= 1 and p.shape[1] == d:
+            if p.shape[0] != self.count:
+                self._resize(p.shape[0])
+        elif p.shape != (self.num_particles, d):
+            raise EstimationError(f"set_belief: particles must be {(self.num_particles, d)}")
         w, lse = normalize(np.asarray(log_weights, dtype=np.float64))
         if not np.isfinite(lse):
             w = np.full(p.shape[0], 1.0 / p.shape[0])
@@ -322,10 +395,14 @@ class CompiledParticleFilter:
 
         step = self._engine()
         n = self.num_particles
+        if self.kld is not None and prior.kind == "unknown":
+            n = self.kld.max_particles  # as the numpy path: the most spread belief
         d = self.state_space.dim
         self._rng = rng
         if self.recovery is not None:
             self.recovery.reset()
+        if self.resetting is not None:
+            self.resetting.start(prior.kind == "unknown")
         particles = self.state_space.lift_poses(prior.sample_poses(n, rng))
         p = np.empty((d + 2, n))
         self._state = EngineState(
@@ -333,12 +410,26 @@ class CompiledParticleFilter:
             Q=np.empty_like(p),
             lw=np.empty(n),
             cand=np.empty(n),
-            streams=streams.new_streams(rng, streams.n_chunks(n) + 1),
+            streams=streams.new_streams(rng, streams.n_chunks(max(n, self._kld_max)) + 1),
             ref=self.state_space.weighted_mean(particles, np.full(n, 1.0 / n)),
             avg=np.full(2, np.nan),
-            scratch=step.scratch(n, self._geometry(step)),
+            scratch=step.scratch(n, self._geometry(step), self._probe(), self._kld_max),
         )
         self._write_particles(particles)
+
+    def _resize(self, n: int) -> None:
+        """Buffers for ``n`` particles (KLD-sampling changed the count); the caller writes
+        the particles and weights."""
+        step = self._engine()
+        s = self._s
+        d = self.state_space.dim
+        s.P = np.empty((d + 2, n))
+        s.Q = np.empty_like(s.P)
+        s.lw = np.empty(n)
+        s.cand = np.empty(n)
+        avg = s.scratch.reset_avg.copy()
+        s.scratch = step.scratch(n, self._geometry(step), self._probe(), self._kld_max)
+        s.scratch.reset_avg[:] = avg
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
         arrays = self._run(
@@ -352,7 +443,9 @@ class CompiledParticleFilter:
             updated=bool(arrays.updated[0]),
             log_likelihood=float(arrays.log_likelihood[0]),
             recovered=bool(arrays.recovered[0]),
-            particle_count=self.num_particles,
+            particle_count=int(arrays.particle_count[0])
+            if arrays.particle_count is not None
+            else self.count,
         )
 
     def run_episode(
@@ -449,6 +542,7 @@ class CompiledParticleFilter:
         plan = self._plan
         step_time = np.zeros(n_steps)
         recovered = np.zeros(n_steps, dtype=bool)
+        counts = np.zeros(n_steps, dtype=np.int64)
         snapshots: dict[int, Snapshot] = {}
         prep = time.perf_counter() - t_prep
         k = 0
@@ -460,6 +554,20 @@ class CompiledParticleFilter:
             else:
                 k1 = n_steps
             t0 = time.perf_counter()
+            k_py = self._numpy_step_at(raw_rows, k, k1)
+            if k_py == k:
+                control = controls[k]
+                recovered[k] = self._numpy_step(k, float(dt[k]), control, raw_rows[k], out)
+                counts[k] = self.count
+                step_time[k] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k % snapshot_every == 0 or k == n_steps - 1):
+                    snapshots[k] = self.snapshot()
+                if progress is not None:
+                    progress(k)
+                k += 1
+                continue
+            k1 = k_py
             buf = step.Buffers(
                 P=s.P, Q=s.Q, lw=s.lw, cand=s.cand, streams=s.streams, ref=s.ref, avg=s.avg
             )
@@ -468,20 +576,36 @@ class CompiledParticleFilter:
                 inputs, out, k, k1, s.uniform, float(s.lw_off),
             )  # fmt: skip
             k_next = int(k_next)
-            last = k_next - 1
-            flags = int(out.flags[last])
-            if flags & step.FLAG_RECOVERED:
-                self._last_rows = raw_rows[last]
-                self._after_degenerate()
-            if flags & step.FLAG_INJECT:
-                recovered[last] = self._inject(out.means[last])
-            step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
-            prep = 0.0
-            if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
-                snapshots[last] = self.snapshot()
-            if progress is not None:
-                for j in range(k, k_next):
-                    progress(j)
+            counts[k:k_next] = self.count
+            if k_next > k:
+                last = k_next - 1
+                flags = int(out.flags[last])
+                if flags & step.FLAG_KLD:
+                    counts[last] = self._kld_gather(out.covs[last])
+                if flags & step.FLAG_RECOVERED:
+                    self._last_rows = raw_rows[last]
+                    self._after_degenerate()
+                if flags & step.FLAG_INJECT:
+                    recovered[last] = self._inject(out.means[last])
+                step_time[k:k_next] = (time.perf_counter() - t0 + prep) / (k_next - k)
+                t0 = time.perf_counter()
+                prep = 0.0
+                if snapshot_every > 0 and (last % snapshot_every == 0 or last == n_steps - 1):
+                    snapshots[last] = self.snapshot()
+                if progress is not None:
+                    for j in range(k, k_next):
+                        progress(j)
+            if k_next < k1 and out.flags[k_next] & step.FLAG_RESET:
+                # Resetting's test fired before this step's update: finish it on numpy.
+                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out)
+                counts[k_next] = self.count
+                step_time[k_next] = time.perf_counter() - t0 + prep
+                prep = 0.0
+                if snapshot_every > 0 and (k_next % snapshot_every == 0 or k_next == n_steps - 1):
+                    snapshots[k_next] = self.snapshot()
+                if progress is not None:
+                    progress(k_next)
+                k_next += 1
             k = k_next
         flags_all = out.flags
         return EpisodeArrays(
@@ -494,7 +618,112 @@ class CompiledParticleFilter:
             recovered=((flags_all & step.FLAG_RECOVERED) != 0) | recovered,
             step_time=step_time,
             snapshots=snapshots,
+            particle_count=counts,
         )
+
+    def _kld_gather(self, cov: FloatArray) -> int:
+        """After the kernel's KLD-sampling: the ``Scratch.kld_count`` survivors into buffers of
+        that count, uniform weights; with regularisation, roughened by the numpy path's kernel
+        (its bandwidth for the new count) and ``cov`` made the regularised density's. Returns
+        the count."""
+        s = self._s
+        m = int(s.scratch.kld_count[0])
+        anc = s.scratch.anc[:m].copy()
+        survivors = np.ascontiguousarray(s.P[: self.state_space.dim, anc].T)
+        reg = self.regularisation
+        if reg is not None:
+            survivors = reg.jitter(survivors, cov, self.state_space, self._rng)
+            cov[:] = reg.inflate(cov, m, self.state_space)
+        if m != self.count:
+            self._resize(m)
+        self._write_particles(survivors)
+        s.uniform = True
+        s.lw_off = 0.0
+        return m
+
+    # -- the steps that run on the numpy path's code ------------------------------------------
+
+    def _numpy_step_at(self, rows: Sequence[np.ndarray], k0: int, k1: int) -> int:
+        """The first step in ``k0 .. k1-1`` that runs on the numpy path's code (``k1`` if
+        none): the first step with measurement rows while resetting's initialisation is
+        pending."""
+        rst = self.resetting
+        if rst is None or not rst._pending_init:
+            return k1
+        for j in range(k0, k1):
+            if rows[j].size:
+                return j
+        return k1
+
+    def _numpy_twin(self) -> Any:
+        from estimators.particle_filter import ParticleFilter
+
+        return ParticleFilter(
+            motion=self.motion,
+            measurement=self.measurement,
+            num_particles=self.count,
+            resampler=self.resampler,
+            extractor=self.extractor,
+            resample_threshold=self.resample_threshold,
+            regularisation=self.regularisation,
+            resetting=self.resetting,
+            kld=self.kld,
+        )
+
+    def _numpy_step(
+        self, k: int, dt: float, control: FloatArray, rows: FloatArray, out: Any
+    ) -> bool:
+        """Step ``k`` by :meth:`estimators.particle_filter.ParticleFilter.step` on this
+        filter's belief and generator (outputs into ``out``; see :meth:`_adopt`)."""
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        twin._particles, twin._log_weights = particles, lw
+        return self._adopt(k, twin, twin.step(dt, control, rows), rows, out)
+
+    def _reset_step(self, k: int, rows: FloatArray, out: Any) -> bool:
+        """Step ``k`` after resetting's test fired in the kernel (the particles are moved, the
+        weights the prior ones): the reset (:meth:`estimators.resetting.Resetting.replace`) and
+        the rest of the step on the numpy path's code, from the run's generator."""
+        rst = self.resetting
+        assert rst is not None
+        twin = self._numpy_twin()
+        particles, lw = self.belief()
+        twin._rng = self._rng
+        ll = self.measurement.log_likelihood(rows, particles)
+        new, ll = rst.replace(particles, ll, rows, self.measurement, self.state_space, self._rng)
+        twin._particles, twin._log_weights = new, lw
+        return self._adopt(k, twin, twin._update(ll, rows, True), rows, out)
+
+    def _adopt(self, k: int, twin: Any, o: StepOutput, rows: FloatArray, out: Any) -> bool:
+        """Take the belief and the outputs of step ``k`` the numpy ``twin`` ran; then this
+        filter's recovery, as after a compiled step. Returns whether augmented MCL injected."""
+        from estimators.compiled import step as engine
+
+        self.set_belief(twin._particles, twin._log_weights)
+        out.means[k] = o.mean
+        out.covs[k] = o.cov
+        out.ess[k] = o.ess
+        out.ll[k] = o.log_likelihood
+        flags = engine.FLAG_UPDATED if o.updated else 0
+        flags |= engine.FLAG_RESAMPLED if o.resampled else 0
+        flags |= engine.FLAG_RECOVERED if o.recovered else 0
+        out.flags[k] = flags
+        if o.recovered and not o.updated:
+            self._last_rows = rows
+            self._after_degenerate()
+        rec = self.recovery
+        if rec is None or not rec.inject or not o.updated:
+            return False
+        avg = self._s.avg  # augmented MCL's averages, updated as the kernel does
+        if avg[0] == avg[0]:
+            avg[0] += rec.alpha_slow * (o.log_likelihood - avg[0])
+            avg[1] += rec.alpha_fast * (o.log_likelihood - avg[1])
+        else:
+            avg[:] = o.log_likelihood
+        if o.resampled and avg[0] - avg[1] > rec.min_drop:
+            return self._inject(o.mean)
+        return False
 
     # -- the recovery hooks (Python, between compiled calls) ------------------------------------
 
