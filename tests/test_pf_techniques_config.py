@@ -48,6 +48,7 @@ def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
 
 def test_each_technique_is_an_option() -> None:
     pf = _pf(
+        "estimator.compiled=false",
         "pf.tempering.enabled=true",
         "pf.tempering.ess_fraction=0.3",
         "pf.kld.enabled=true",
