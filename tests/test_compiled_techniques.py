@@ -20,6 +20,7 @@ from estimators.kld import KLDSampling
 from estimators.regularisation import Regularisation
 from estimators.resetting import Resetting
 from estimators.run import FilterResult
+from estimators.tempering import Tempering
 from eval.runner import make_rng
 from models.errors import EstimationError
 from models.measurement import LidarFrameMeasurement
@@ -527,3 +528,93 @@ def test_kld_run_same_seed_same_run_whatever_the_threads_or_calls(
     assert_same(go(whole=False), one)
     monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
     assert_same(go(), one)
+
+
+def test_compiled_resets_statistically_equal_to_numpy() -> None:
+    """A cloud 1 m off the truth, 30 readings, per-step and averaged triggers: on both paths
+    exactly one reset (at the first reading) on each of 12 seeds, and the mean position
+    error over the readings agrees within 4 standard errors (measured: 0.053 +- 0.014 m
+    compiled, 0.048 +- 0.013 m numpy)."""
+
+    def go(compiled: bool, seed: int) -> tuple[int, float]:
+        pf = _lidar_pf(Resetting(reset=True, threshold=20.0, average_drop=3.0), compiled)
+        rng = np.random.default_rng(seed)
+        pf.reset(Prior(kind="known", pose=TRUTH[0, :3]), rng)
+        offset = TRUTH + np.array([1.0, 0, 0, 0])
+        pf.set_belief(offset + 0.02 * rng.standard_normal((500, 4)) * [1, 1, 0, 0], np.zeros(500))
+        resets, errors = 0, []
+        for _ in range(30):
+            z = pf.measurement.predict(TRUTH, None) + 0.02 * rng.standard_normal((1, 2))
+            out = pf.step(0.0, np.array([0.2, 0, 0]), z)
+            resets += int(out.recovered)
+            errors.append(float(np.hypot(*(out.mean[:2] - TRUTH[0, :2]))))
+        return resets, float(np.mean(errors))
+
+    c = np.array([go(True, s) for s in range(12)])
+    n = np.array([go(False, s) for s in range(100, 112)])
+    assert np.all(c[:, 0] == 1) and np.all(n[:, 0] == 1)
+    se = np.sqrt(c[:, 1].var(ddof=1) / 12 + n[:, 1].var(ddof=1) / 12)
+    assert abs(c[:, 1].mean() - n[:, 1].mean()) < 4 * se, (c, n)
+
+
+# -- tempering ----------------------------------------------------------------------------------
+
+
+def tempering_draws(pc: Any, pn: Any, scheme: str) -> None:
+    """As :func:`both_draws`, the compiled filter's generator past the predict draws (the
+    kernel made them): a tempered update on the numpy path's code then draws what the numpy
+    filter's does."""
+    both_draws(pc, pn, scheme)
+    pc._rng.iz = pc._rng.Z.shape[0]
+    pc._rng.iu = pc._rng.U.shape[0]
+
+
+@pytest.mark.parametrize("reg", [None, Regularisation(scale=0.8)])
+def test_tempering_identical_to_numpy_with_the_same_draws(
+    reg: Regularisation | None, short_episode: Episode, monkeypatch: Any
+) -> None:
+    """A spread cloud meets a 0.1 m likelihood: the kernel returns before each update that
+    needs tempering and the stages run on the numpy path's code; fed the same draws every
+    output and the particles agree with the numpy path's, and the first update is tempered
+    (its ESS is above the one-stage update's)."""
+    kw = {
+        "resampler": resampling.systematic,
+        "extractor": ex.mean,
+        "regularisation": reg,
+        "tempering": Tempering(ess_fraction=0.5),
+    }
+    pc, pn = make_pf(3000, True, **kw), make_pf(3000, False, **kw)
+    assert isinstance(pc, CompiledParticleFilter) and isinstance(pn, ParticleFilter)
+    monkeypatch.setattr("tests.test_compiled.same_draws", tempering_draws)
+    compare_pair(pc, pn, steps_of(short_episode, 6), "systematic", BOX_PRIOR)
+    dt, u, rows = steps_of(short_episode, 1)[0]
+    plain = make_pf(3000, True, resampler=resampling.systematic)
+    for pf in (plain, pc):
+        pf.reset(BOX_PRIOR, np.random.default_rng(4))
+    assert pc.step(dt, u, rows).ess > 5 * plain.step(dt, u, rows).ess
+
+
+def test_factory_compiles_tempering() -> None:
+    assert isinstance(make_pf(100, "auto", tempering=Tempering()), CompiledParticleFilter)
+
+
+def test_tempered_run_same_seed_same_run_whatever_the_threads_or_calls(
+    short_episode: Episode,
+) -> None:
+    n = engine.PARALLEL_MIN + 3000
+
+    def go(whole: bool = True) -> FilterResult:
+        return run(  # type: ignore[no-any-return]
+            short_episode, n, 5, whole=whole, steps=15, tempering=Tempering()
+        )
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = go()
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = go()
+    finally:
+        numba.set_num_threads(before)
+    assert_same(one, many)
+    assert_same(go(whole=False), one)
