@@ -828,8 +828,9 @@ def write_markdown(path: Path, rows: list[dict[str, Any]], argv: list[str]) -> N
         lines += [
             "",
             "The presets' particle filters on their own models and data, compiled and numpy path "
-            "interleaved in the same run (the presets' robustness techniques turned off: they "
-            "run on the numpy path only); CPU time is the process's over the run:",
+            "interleaved in the same run (the presets' robustness techniques turned off, so both "
+            "paths run the same filter; `python -m eval.bench_techniques` times the techniques "
+            "on the compiled path); CPU time is the process's over the run:",
             "",
             *preset_lines(presets),
         ]
