@@ -192,17 +192,22 @@ def gsearch(lc, offs, fac, inv_total, n, u):
 
 
 @_jit
+def chunk_cumulative(lc, offs, fac, inv_total, n, c):
+    """Chunk ``c`` of ``lc`` made the global cumulative weight in place."""
+    lo = c * CHUNK
+    hi = min(n, lo + CHUNK)
+    g = lc[lo:hi]
+    o = offs[c]
+    f = fac[c]
+    for j in range(hi - lo):
+        g[j] = (o + f * g[j]) * inv_total
+
+
+@_jit
 def global_cumulative(lc, offs, fac, inv_total, n):
     """``lc`` made the global cumulative weight in place (last value pinned to 1)."""
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    for c in range(n_chunks):
-        lo = c * CHUNK
-        hi = min(n, lo + CHUNK)
-        g = lc[lo:hi]
-        o = offs[c]
-        f = fac[c]
-        for j in range(hi - lo):
-            g[j] = (o + f * g[j]) * inv_total
+    for c in range((n + CHUNK - 1) // CHUNK):
+        chunk_cumulative(lc, offs, fac, inv_total, n, c)
     lc[n - 1] = 1.0
 
 
@@ -240,13 +245,7 @@ def multinomial_tables(lc, offs, fac, inv_total, tab):
     n = lc.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
-        lo = c * CHUNK
-        hi = min(n, lo + CHUNK)
-        g = lc[lo:hi]
-        o = offs[c]
-        f = fac[c]
-        for j in range(hi - lo):
-            g[j] = (o + f * g[j]) * inv_total
+        chunk_cumulative(lc, offs, fac, inv_total, n, c)
     lc[n - 1] = 1.0
     for c in prange(n_chunks):
         lo = c * CHUNK

@@ -533,10 +533,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
     mean = w.mean
     anc = w.anc
     lc = w.lc
-    m_all = -np.inf
-    for c in range(chunks):
-        if sums[c, COL_MAX] > m_all:
-            m_all = sums[c, COL_MAX]
+    m_all = _chunks_max(sums, chunks)
     flags = 0
     updated = has_rows
     if not (m_all > -np.inf and m_all < np.inf):
@@ -544,10 +541,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
         flags |= FLAG_RECOVERED
         updated = False
         REWEIGH(P, geo, lw, uniform_lw, lw_off, cand, lc, ref, sums, w.argmax)
-        m_all = -np.inf
-        for c in range(chunks):
-            if sums[c, COL_MAX] > m_all:
-                m_all = sums[c, COL_MAX]
+        m_all = _chunks_max(sums, chunks)
     for q in range(geo.width):
         tot[q] = 0.0
     best = -1.0
@@ -643,12 +637,19 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
 
 
 @nb.njit(cache=True, fastmath=_FM, error_model="numpy")
-def _cloud_fit(sums, chunks):
-    """``log sum w p(z | x)`` of the step's candidate weights, from the chunk sums."""
+def _chunks_max(sums, chunks):
+    """The largest candidate log-weight over the chunk sums (``-inf`` if there is none)."""
     m_all = -np.inf
     for c in range(chunks):
         if sums[c, COL_MAX] > m_all:
             m_all = sums[c, COL_MAX]
+    return m_all
+
+
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+def _cloud_fit(sums, chunks):
+    """``log sum w p(z | x)`` of the step's candidate weights, from the chunk sums."""
+    m_all = _chunks_max(sums, chunks)
     if not (m_all > -np.inf and m_all < np.inf):
         return m_all
     total = 0.0
@@ -662,10 +663,7 @@ def _cloud_fit(sums, chunks):
 def _tempering_needed(sums, chunks, target):
     """Whether the step's candidate weights (finite) have an ESS below ``target``
     (:meth:`estimators.tempering.Tempering.needed`), from the chunk sums."""
-    m_all = -np.inf
-    for c in range(chunks):
-        if sums[c, COL_MAX] > m_all:
-            m_all = sums[c, COL_MAX]
+    m_all = _chunks_max(sums, chunks)
     if not (m_all > -np.inf and m_all < np.inf):
         return False
     total = 0.0
