@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from datasets.mrclam import odometry_segments
 from datasets.types import DatasetError, FloatArray
 
 
@@ -92,8 +93,9 @@ def calibrate_odometry(
     x = np.interp(tg, truth[:, 0], truth[:, 1])
     y = np.interp(tg, truth[:, 0], truth[:, 2])
     forward = np.diff(x) * np.cos(yaw[:-1]) + np.diff(y) * np.sin(yaw[:-1])
-    # Commanded distance over the same span (exact: sum of v dt over the held commands).
-    commanded = float(np.sum(_held_integral(odom, tg[0], tg[-1])))
+    # Commanded distance over the same span: the held commands cut as a filter step would be.
+    seg = odometry_segments(odom[:, 0], odom[:, 1:3], np.array([tg[0], tg[-1]]))[1]
+    commanded = float(np.sum(seg[:, 0] * seg[:, 1]))
     if commanded <= 0:
         raise DatasetError("calibrate_odometry: the log never moves forward")
     return OdometryCalibration(
@@ -102,11 +104,3 @@ def calibrate_odometry(
         scale_v=float(np.sum(forward)) / commanded,
         distance=commanded,
     )
-
-
-def _held_integral(odom: FloatArray, a: float, b: float) -> FloatArray:
-    """``v dt`` of each piece of the zero-order-held forward speed over ``[a, b]``."""
-    inner = odom[(odom[:, 0] > a) & (odom[:, 0] < b), 0]
-    bp = np.concatenate([[a], inner, [b]])
-    idx = np.clip(np.searchsorted(odom[:, 0], bp[:-1], side="right") - 1, 0, None)
-    return np.asarray(odom[idx, 1] * np.diff(bp))

@@ -323,13 +323,12 @@ def scenario_mrclam(opts: Options) -> list[Row]:
         # Every seed at or below the EKF; Robot1's 0.14 m on the mean over the seeds (a
         # seed's ATE spreads by about 0.005 m around it).
         goal = "<= EKF every seed" + ("; mean <= 0.14 m" if r == 1 else "")
-        worst = max(pf)
-        ok = worst <= ekf and (r != 1 or float(np.mean(pf)) <= 0.14)
+        worst, mean = max(pf), statistics.fmean(pf)
+        ok = worst <= ekf and (r != 1 or mean <= 0.14)
         rows.append(
             Row(
                 "mrclam",
-                f"Robot{r}: PF ATE mean {_fmt(float(np.mean(pf)))}, worst {_fmt(worst)} "
-                f"/ EKF {_fmt(ekf)}",
+                f"Robot{r}: PF ATE mean {_fmt(mean)}, worst {_fmt(worst)} / EKF {_fmt(ekf)}",
                 goal,
                 ok,
                 f"experiment=mrclam dataset.robot={r} estimator=pf,ekf seed={_span(fs)}",

@@ -8,14 +8,22 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from datasets.calibration import _held_integral, calibrate_odometry
-from datasets.mrclam import MrclamOptions, load_mrclam, read_motion_streams
+from datasets.calibration import calibrate_odometry
+from datasets.mrclam import MrclamOptions, load_mrclam, odometry_segments, read_motion_streams
 from datasets.types import DatasetError
 from models.errors import ModelError
 from models.odometry import UnicycleOdometry
 from tests.conftest import shared_data
 
 MRCLAM = "MRCLAM_Dataset6"
+
+
+def _held_integral(odom: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Reference: ``v dt`` of each piece of the zero-order-held forward speed over ``[a, b]``."""
+    inner = odom[(odom[:, 0] > a) & (odom[:, 0] < b), 0]
+    bp = np.concatenate([[a], inner, [b]])
+    idx = np.clip(np.searchsorted(odom[:, 0], bp[:-1], side="right") - 1, 0, None)
+    return np.asarray(odom[idx, 1] * np.diff(bp))
 
 
 def synthetic_log(delay: float, scale: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -53,9 +61,12 @@ def test_recovers_a_known_delay_and_scale(delay: float, scale: float) -> None:
     assert cal.turn_correlation > 0.9
 
 
-def test_held_integral_hand_value() -> None:
-    """Commands 1 m/s from t=0, 2 m/s from t=1: over [0.5, 1.5] that is 0.5 + 1.0 m."""
+def test_commanded_distance_hand_value() -> None:
+    """Commands 1 m/s from t=0, 2 m/s from t=1: over [0.5, 1.5] that is 0.5 + 1.0 m, both
+    from the segments the calibration sums and from the test's reference."""
     odom = np.array([[0.0, 1.0, 0.0], [1.0, 2.0, 0.0], [3.0, 0.0, 0.0]])
+    seg = odometry_segments(odom[:, 0], odom[:, 1:3], np.array([0.5, 1.5]))[1]
+    assert np.sum(seg[:, 0] * seg[:, 1]) == pytest.approx(1.5)
     assert np.sum(_held_integral(odom, 0.5, 1.5)) == pytest.approx(1.5)
 
 
