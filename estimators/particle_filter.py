@@ -91,9 +91,9 @@ class ParticleFilter:
     Notes
     -----
     All default to off, which is the report's filter. The compiled path runs regularisation
-    (without ``shrink``), resetting (resets with the pylon models), KLD-sampling and
-    tempering too (:func:`estimators.compiled.make_particle_filter`); a filter with the
-    proposal runs here.
+    (without ``shrink``), resetting (resets with the pylon models), KLD-sampling, tempering
+    and the proposal (with the speed-state motion and the pylon models) too
+    (:func:`estimators.compiled.make_particle_filter`).
     """
 
     motion: MotionModel

@@ -25,7 +25,12 @@ residual, vectorised over particles, so any measurement model with ``observed``,
 ``residual`` and ``noise_cov`` works. The transition density is the Gaussian ``N(f, Q)``:
 this is exact for motion models with additive Gaussian noise whose covariance does not depend
 on the state (``SpeedStateMotion``), and the proposal is skipped (a bootstrap step) on steps
-whose ``Q`` is not positive definite (``dt = 0``) or without a measurement.
+whose ``Q`` is not positive definite (``dt = 0``) or without a measurement. A particle whose
+``P`` is not positive definite or whose correction is not finite (a numerical failure) is
+drawn from ``N(f, Q)`` instead, with correction 0 (a valid proposal for that particle).
+
+The compiled engine computes the same (:mod:`estimators.compiled.proposal`) for models whose
+kernels offer the pieces (the speed-state motion with the pylon models).
 """
 
 from __future__ import annotations
@@ -124,15 +129,30 @@ class LinearisedProposal:
         mu = f - np.einsum("nij,nj->ni", gain, r0)
         cov = q - gain @ jq  # (I - K J) Q
         cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1))) + 1e-12 * np.eye(d)
+        ok = np.ones(n, dtype=bool)
         try:
             chol = np.asarray(np.linalg.cholesky(cov), dtype=np.float64)
         except np.linalg.LinAlgError:
-            return None
-        x = mu + np.einsum("nij,nj->ni", chol, rng.standard_normal((n, d)))
+            chol = np.empty_like(cov)
+            for i in range(n):
+                try:
+                    chol[i] = np.linalg.cholesky(cov[i])
+                except np.linalg.LinAlgError:
+                    ok[i] = False
+                    chol[i] = np.eye(d)
+        eps = rng.standard_normal((n, d))
+        x = mu + np.einsum("nij,nj->ni", chol, eps)
         for a in space.angle_indices:
             x[:, a] = wrap(x[:, a])
         log_prior = _gauss_logpdf(space.residual(x, f), q_chol)
-        log_q = _gauss_logpdf(space.residual(x, mu), chol)
-        if not np.all(np.isfinite(log_q)):
-            return None
-        return x, log_prior - log_q
+        with np.errstate(invalid="ignore", over="ignore"):
+            correction = log_prior - _gauss_logpdf(space.residual(x, mu), chol)
+        ok &= np.isfinite(correction)
+        if not ok.all():
+            # These particles take N(f, Q) instead, with correction 0.
+            bad = ~ok
+            x[bad] = f[bad] + eps[bad] @ q_chol.T
+            for a in space.angle_indices:
+                x[bad, a] = wrap(x[bad, a])
+            correction[bad] = 0.0
+        return x, correction

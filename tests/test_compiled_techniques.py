@@ -390,10 +390,10 @@ def test_pylon_invert_kernel_is_the_models_invert() -> None:
 
 
 def test_compiled_resets_recover_a_kidnapped_robot() -> None:
-    """The speed_lidar preset's PF without the proposal (which has no kernel) on the compiled
-    path, kidnapped by 3 m at step 600 of a simulated run: back under 0.2 m within 10 steps on
-    3 seeds (measured: at most 0.16 m over steps 610-700), its ATE before the kidnap that of a
-    normal run (measured 0.07-0.08 m)."""
+    """The speed_lidar preset's PF (the proposal drawing the cloud, resets taking their
+    headings from motion-model templates) on the compiled path, kidnapped by 3 m at step 600
+    of a simulated run: back under 0.2 m within 10 steps on 3 seeds (measured: at most 0.14 m
+    over steps 610-700), its ATE before the kidnap that of a normal run (measured 0.07 m)."""
     from eval import metrics
     from eval.robustness import run_metrics
 
@@ -402,7 +402,6 @@ def test_compiled_resets_recover_a_kidnapped_robot() -> None:
             [
                 "experiment=speed_lidar",
                 "estimator=pf",
-                "pf.proposal.enabled=false",
                 "estimator.compiled=true",
                 "dataset=sim",
                 "dataset.kidnap_step=600",

@@ -22,9 +22,12 @@ the numpy :class:`~estimators.particle_filter.ParticleFilter` otherwise:
   ``invert`` kernel (the pylon models), the rare step where it fires finishing on the numpy
   path's code; KLD-sampling draws its ancestors and count in the kernel, the survivors
   gathered into buffers of the new count between compiled calls; tempering's test runs in
-  the kernel, the stages of an update that needs them on the numpy path's code. The
-  linearised proposal (and resets with a model without an invert kernel) has no kernel: a
-  filter that uses it runs on the numpy path.
+  the kernel, the stages of an update that needs them on the numpy path's code; the
+  linearised proposal runs in the kernel (:mod:`~estimators.compiled.proposal`) for models
+  whose kernels offer its pieces (the speed-state motion with the pylon models). Resets with
+  a model without an invert kernel, and the proposal with models without its kernels (the
+  Lab 3 IMU motion, whose noise is not additive; the unicycle and range-bearing models), run
+  on the numpy path.
 
 ``compiled="auto"`` (default) takes the compiled path whenever it can, ``True`` insists (a
 one-line error naming the part without a kernel), ``False`` is numpy. The two paths draw
@@ -44,7 +47,7 @@ import functools
 from typing import Any
 
 from estimators import extraction, resampling
-from estimators.compiled.filter import CompiledParticleFilter, reset_kernel
+from estimators.compiled.filter import CompiledParticleFilter, proposal_kernel, reset_kernel
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
 from estimators.particle_filter import ParticleFilter
@@ -121,12 +124,15 @@ def compiled_support(
     return None
 
 
-def compiled_technique(name: str, value: Any, measurement: Any = None) -> bool:
+def compiled_technique(name: str, value: Any, measurement: Any = None, motion: Any = None) -> bool:
     """Whether the ``pf`` block's technique ``name`` with settings ``value`` runs on the
     compiled engine: regularisation without ``shrink``; resetting (its initialisation from the
     first measurement with any measurement model, its per-update resets with a measurement
     model whose kernel can invert the measurement: the pylon models); KLD-sampling;
-    tempering."""
+    tempering; the linearised proposal with models whose kernels offer its pieces
+    (:func:`~estimators.compiled.filter.proposal_kernel`)."""
+    if name == "proposal":
+        return isinstance(value, LinearisedProposal) and proposal_kernel(motion, measurement)
     if name == "regularisation":
         return isinstance(value, Regularisation) and not value.shrink
     if name == "resetting":
@@ -189,7 +195,7 @@ def make_particle_filter(
         for name, value in techniques.items()
         if value is not None
         and not (name == "resetting" and inert_reset)
-        and not compiled_technique(name, value, measurement)
+        and not compiled_technique(name, value, measurement, motion)
     ]
     reason = None
     if compiled is not False:
@@ -203,6 +209,7 @@ def make_particle_filter(
             resetting=None if inert_reset else resetting,
             kld=kld,
             tempering=tempering,
+            proposal=proposal,
         )
     if compiled is True:
         raise EstimationError(f"compiled=true: no compiled kernel for the {reason}")

@@ -34,6 +34,7 @@ from estimators.base import (
 )
 from estimators.extraction import Extractor, max_weight
 from estimators.kld import KLDSampling
+from estimators.proposal import LinearisedProposal
 from estimators.recovery import Recovery
 from estimators.regularisation import Regularisation
 from estimators.resampling import Resampler, multinomial
@@ -131,6 +132,24 @@ def _plan(
     )
 
 
+def proposal_kernel(motion: Any, measurement: Any) -> bool:
+    """Whether the models' kernels can draw from the linearised proposal: a motion kernel
+    with ``mean`` and ``noise`` (additive, state-independent Gaussian noise: the speed state)
+    and a measurement kernel with ``residual`` and ``noise`` (the pylon models), in
+    :mod:`models.kernels.table` (imports numba)."""
+    if not isinstance(motion, CompilableMotion) or not isinstance(
+        measurement, CompilableMeasurement
+    ):
+        return False
+    mrec = motion.motion_kernel()
+    qk = measurement.measurement_kernel()
+    if mrec is None or qk is None:
+        return False
+    from estimators.compiled.proposal import has_proposal
+
+    return has_proposal(mrec, qk.model)
+
+
 @dataclass(kw_only=True)
 class CompiledParticleFilter:
     """The bootstrap PF of :class:`~estimators.particle_filter.ParticleFilter`, compiled.
@@ -148,7 +167,10 @@ class CompiledParticleFilter:
     each resampling's ancestors and count in the kernel, which returns; the survivors are
     gathered into buffers of the new count here (:meth:`_kld_gather`). ``tempering``: the
     kernel returns before the update of a step that needs it, and that update runs on the
-    numpy path's code (:meth:`_reset_step`).
+    numpy path's code (:meth:`_reset_step`). ``proposal`` draws each step's particles from
+    the linearised optimal proposal in the kernel (:mod:`estimators.compiled.proposal`; the
+    models need its kernels, :func:`proposal_kernel`), with resetting's templates drawn from
+    the motion model beside them when its per-update test is on.
     """
 
     motion: MotionModel
@@ -162,6 +184,7 @@ class CompiledParticleFilter:
     resetting: Resetting | None = None
     kld: KLDSampling | None = None
     tempering: Tempering | None = None
+    proposal: LinearisedProposal | None = None
     _plan: Plan = field(init=False, repr=False)
     _state: EngineState | None = field(init=False, repr=False, default=None)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -183,6 +206,14 @@ class CompiledParticleFilter:
                 "compiled=true: no compiled kernel for pf.resetting.reset with "
                 f"{type(self.measurement).__name__}"
             )
+        if self.proposal is not None:
+            if self.tempering is not None:
+                raise EstimationError("the linearised proposal and tempering cannot be combined")
+            if not proposal_kernel(self.motion, self.measurement):
+                raise EstimationError(
+                    "compiled=true: no compiled kernel for pf.proposal with "
+                    f"{type(self.motion).__name__} and {type(self.measurement).__name__}"
+                )
         if rst is not None and rst.active and not can_invert(self.measurement):
             raise EstimationError(
                 f"resetting needs a measurement model that can invert its measurement; "
@@ -244,7 +275,7 @@ class CompiledParticleFilter:
             self._settings(step),
             step.Buffers(P=p, Q=p, lw=f1, cand=f1, streams=np.zeros((1, 4), np.uint64), ref=f1,
                          avg=f1),
-            step.scratch(1, self._geometry(step)),
+            self._scratch(step, 1),
             step.Inputs(ctrl_data=np.zeros((1, 1)), ctrl_start=i1, dts=f1,
                         row_data=np.zeros((1, 1)), row_start=i1),
             step.Outputs(means=np.zeros((1, 1)), covs=np.zeros((1, 1, 1)), ess=f1, ll=f1,
@@ -279,6 +310,15 @@ class CompiledParticleFilter:
     def _probe(self) -> int:
         rst = self.resetting
         return rst.probe if rst is not None and rst.reset else 1
+
+    @property
+    def _templates(self) -> bool:
+        """Whether a proposal step also draws resetting's templates (its per-update test)."""
+        rst = self.resetting
+        return self.proposal is not None and rst is not None and rst.reset
+
+    def _scratch(self, step: Any, n: int) -> Any:
+        return step.scratch(n, self._geometry(step), self._probe(), self._kld_max, self._templates)
 
     def _geometry(self, step: Any) -> Any:
         ss = self.state_space
@@ -338,6 +378,9 @@ class CompiledParticleFilter:
             temper_fraction=(
                 float(self.tempering.ess_fraction) if self.tempering is not None else 0.0
             ),
+            proposal=self.proposal is not None,
+            fd_step=float(self.proposal.fd_step) if self.proposal is not None else 1.0,
+            templates=self._templates,
             gather_rows=dispatch.gather_rows(plan.motion, self.state_space.dim + 2),
         )
 
@@ -420,7 +463,7 @@ class CompiledParticleFilter:
             streams=streams.new_streams(rng, streams.n_chunks(max(n, self._kld_max)) + 1),
             ref=self.state_space.weighted_mean(particles, np.full(n, 1.0 / n)),
             avg=np.full(2, np.nan),
-            scratch=step.scratch(n, self._geometry(step), self._probe(), self._kld_max),
+            scratch=self._scratch(step, n),
         )
         self._write_particles(particles)
 
@@ -435,7 +478,7 @@ class CompiledParticleFilter:
         s.lw = np.empty(n)
         s.cand = np.empty(n)
         avg = s.scratch.reset_avg.copy()
-        s.scratch = step.scratch(n, self._geometry(step), self._probe(), self._kld_max)
+        s.scratch = self._scratch(step, n)
         s.scratch.reset_avg[:] = avg
 
     def step(self, dt: float, control: FloatArray, measurement: FloatArray) -> StepOutput:
@@ -606,7 +649,8 @@ class CompiledParticleFilter:
                 # Resetting's test fired, or tempering is needed, before this step's update:
                 # finish the step on the numpy path's code.
                 reset = bool(out.flags[k_next] & step.FLAG_RESET)
-                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out, reset)
+                proposed = bool(out.flags[k_next] & step.FLAG_PROPOSED)
+                recovered[k_next] = self._reset_step(k_next, raw_rows[k_next], out, reset, proposed)
                 counts[k_next] = self.count
                 step_time[k_next] = time.perf_counter() - t0 + prep
                 prep = 0.0
@@ -678,6 +722,7 @@ class CompiledParticleFilter:
             resetting=self.resetting,
             kld=self.kld,
             tempering=self.tempering,
+            proposal=self.proposal,
         )
 
     def _numpy_step(
@@ -691,21 +736,30 @@ class CompiledParticleFilter:
         twin._particles, twin._log_weights = particles, lw
         return self._adopt(k, twin, twin.step(dt, control, rows), rows, out)
 
-    def _reset_step(self, k: int, rows: FloatArray, out: Any, reset: bool = True) -> bool:
+    def _reset_step(
+        self, k: int, rows: FloatArray, out: Any, reset: bool = True, proposed: bool = False
+    ) -> bool:
         """Step ``k`` after the kernel returned before its update (the particles are moved,
         the weights the prior ones): with ``reset`` the reset
         (:meth:`estimators.resetting.Resetting.replace`), then the update (tempered if
         needed) and the rest of the step on the numpy path's code, from the run's
-        generator."""
+        generator. ``proposed``: the step's particles came from the linearised proposal
+        (their weight corrections and resetting's templates are in the scratch arrays)."""
         twin = self._numpy_twin()
         particles, lw = self.belief()
         twin._rng = self._rng
         ll = self.measurement.log_likelihood(rows, particles)
+        templates = None
+        if proposed:
+            sc = self._s.scratch
+            ll = ll + sc.corr[: self.count]
+            if self._templates:
+                templates = np.ascontiguousarray(sc.tmpl[: self.state_space.dim].T)
         if reset:
             rst = self.resetting
             assert rst is not None
             particles, ll = rst.replace(
-                particles, ll, rows, self.measurement, self.state_space, self._rng
+                particles, ll, rows, self.measurement, self.state_space, self._rng, templates
             )
         twin._particles, twin._log_weights = particles, lw
         return self._adopt(k, twin, twin._update(ll, rows, reset), rows, out)

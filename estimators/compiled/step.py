@@ -55,6 +55,7 @@ from numba.extending import overload
 from estimators.compiled import resample as rs
 from estimators.compiled import subtractive
 from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
+from estimators.compiled.proposal import propose, step_noise
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
 from estimators.compiled.techniques import (
     jitter_chunk,
@@ -107,6 +108,9 @@ FLAG_KLD = 32
 #: Tempering is needed (the update would drop the ESS below its target): the kernel returned
 #: after the step's first pass, before its update.
 FLAG_TEMPER = 64
+#: The step drew its particles from the linearised proposal (``Scratch.corr`` holds their
+#: weight corrections, ``Scratch.tmpl`` resetting's templates when it needs them).
+FLAG_PROPOSED = 128
 
 # Chunk sums, by column: the chunk's largest candidate log-weight, the sum of its weights
 # relative to that maximum and of their squares, 1 if the chunk has a finite weight (its
@@ -182,6 +186,9 @@ class Settings(NamedTuple):
     kld_epsilon: float
     kld_z: float  #: the 1 - delta normal quantile
     temper_fraction: float  #: tempering's ESS target as a fraction of N (0: off)
+    proposal: bool  #: the linearised proposal (estimators.compiled.proposal)
+    fd_step: float  #: its finite-difference step
+    templates: bool  #: with it, also draw resetting's templates from the motion model
     gather_rows: np.ndarray  #: (k,) int64 rows of the survivors the motion kernel reads
 
 
@@ -305,22 +312,28 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
 
 def predict_weigh(
     mrec, qrec, lrec, geo, sv, rows, P, S, anc, gather, lw, uniform_lw, lw_off, cand, lc, ref,
-    streams, sums, argmax, nu, nz, jitter, dims, root, grows,
+    streams, sums, argmax, nu, nz, jitter, dims, root, grows, prop, qn, qchol, fd_step, corr,
+    tmpl, templates,
 ):  # fmt: skip
     """Pass 1: draws, motion (from ``S[grows][:, anc]`` when ``gather``, else ``P`` in place;
     every row, first moved by regularisation's kernel ``root``, when ``jitter``), prior
-    log-weights, the rows' log-likelihood, the chunk sums."""
+    log-weights, the rows' log-likelihood, the chunk sums. With ``prop`` the particles come
+    from the linearised proposal (``qn``, ``qchol``: the step's motion noise and its factor;
+    the corrections into ``corr`` are added to the log-likelihood), and with ``templates``
+    motion-model draws go into ``tmpl`` too (resetting's templates); the chunk then draws
+    ``d`` normals per particle for the proposal, then the motion's for the templates."""
     n = P.shape[1]
     rows_n = P.shape[0]
     chunks = (n + CHUNK - 1) // CHUNK
     k_rows = rows.shape[0]
     lw0 = -math.log(n)
+    d = geo.d
     for c in prange(chunks):
         lo = c * CHUNK
         hi = min(n, lo + CHUNK)
         m = hi - lo
-        U = np.empty((nu, m))
-        Z = np.empty((nz, m))
+        U = np.empty((nu if (templates or not prop) else 0, m))
+        Z = np.empty(((d + (nz if templates else 0)) if prop else nz, m))
         if gather:
             G = np.empty((rows_n, m))
             ac = anc[lo:hi]
@@ -336,10 +349,20 @@ def predict_weigh(
             if jitter:
                 jitter_chunk(G, 0, m, geo, dims, root, streams[c])
             draw_chunk(streams[c], m, U, Z)
-            motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
+            if prop:
+                if templates:
+                    motion_sample(mrec, sv, G, 0, tmpl, lo, m, U, Z[d:])
+                propose(mrec, qrec, geo, sv, qn, qchol, rows, G, 0, P, lo, m, Z, fd_step, corr)
+            else:
+                motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
         else:
             draw_chunk(streams[c], m, U, Z)
-            motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
+            if prop:
+                if templates:
+                    motion_sample(mrec, sv, P, lo, tmpl, lo, m, U, Z[d:])
+                propose(mrec, qrec, geo, sv, qn, qchol, rows, P, lo, P, lo, m, Z, fd_step, corr)
+            else:
+                motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]
         for j in range(m):
@@ -357,6 +380,10 @@ def predict_weigh(
                 row_loglik(lrec, qrec, rows[r], P, lo, m, tmp)
                 for j in range(m):
                     ll[j] += tmp[j]
+            if prop:
+                cr = corr[lo:hi]
+                for j in range(m):
+                    ll[j] += cr[j]
             for j in range(m):
                 cd[j] = cd[j] + ll[j]
         weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c)
@@ -433,11 +460,18 @@ class Scratch(NamedTuple):
     er: np.ndarray  #: (d,) E[r]
     dl: np.ndarray  #: (d,) mean - ref (wrapped for angles)
     mean: np.ndarray  #: (d,) the weighted mean
+    q: np.ndarray  #: (d, d) the step's motion noise covariance (the proposal's)
+    qchol: np.ndarray  #: (d, d) its Cholesky factor
+    corr: np.ndarray  #: (N,) the proposal's weight corrections of the step
+    tmpl: np.ndarray  #: (d + 2, N) resetting's templates of a proposal step ((d + 2, 1): none)
 
 
-def scratch(n: int, geo: Geometry, probe: int = 1, kld_max: int = 0) -> Scratch:
+def scratch(
+    n: int, geo: Geometry, probe: int = 1, kld_max: int = 0, templates: bool = False
+) -> Scratch:
     """The :class:`Scratch` of ``n`` particles (``probe`` probe states; room for
-    ``kld_max`` ancestors and their bins)."""
+    ``kld_max`` ancestors and their bins; resetting's templates of a proposal step if
+    ``templates``)."""
     table = 2
     while table < 2 * kld_max:
         table *= 2
@@ -463,6 +497,10 @@ def scratch(n: int, geo: Geometry, probe: int = 1, kld_max: int = 0) -> Scratch:
         er=np.empty(geo.d),
         dl=np.empty(geo.d),
         mean=np.empty(geo.d),
+        q=np.zeros((geo.d, geo.d)),
+        qchol=np.zeros((geo.d, geo.d)),
+        corr=np.zeros(n),
+        tmpl=np.zeros((geo.d + 2, n if templates else 1)),
     )
 
 
@@ -701,33 +739,39 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         rows = inp.row_data[inp.row_start[k] : inp.row_start[k + 1]]
         ctrl = inp.ctrl_data[inp.ctrl_start[k] : inp.ctrl_start[k + 1]]
         motion_prepare(mrec, ctrl, inp.dts[k], w.sv)
+        prop = cfg.proposal and rows.shape[0] > 0 and step_noise(mrec, w.sv, w.q, w.qchol)
+        tmpl = prop and cfg.templates
+        jitter = pending and w.rooted[0] != 0
         if pending:
             P, Q = Q, P  # the moved survivors go to the spare buffer, read from the old one
         S = Q if pending else P
         PREDICT_WEIGH(
             mrec, qrec, lrec, geo, w.sv, rows, P, S, w.anc, pending, lw, uniform_lw, lw_off,
             cand, w.lc, buf.ref, buf.streams, w.sums, w.argmax, cfg.uniforms, cfg.normals,
-            pending and w.rooted[0] != 0, cfg.reg_dims, w.root, cfg.gather_rows,
+            jitter, cfg.reg_dims, w.root, cfg.gather_rows, prop, w.q,
+            w.qchol, cfg.fd_step, w.corr, w.tmpl, tmpl,
         )  # fmt: skip
         w.rooted[0] = 0
         if cfg.reset and rows.shape[0] > 0:
             n = P.shape[1]
             chunks = (n + CHUNK - 1) // CHUNK
+            base = w.tmpl if tmpl else P
+            fit = _cloud_fit(w.sums, chunks)
             gap = reset_probe(
-                lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off,
-                _cloud_fit(w.sums, chunks), buf.streams[chunks], w.wsub, w.probe,
+                lrec, qrec, geo, cfg, rows, base, lw, uniform_lw, lw_off, fit,
+                buf.streams[chunks], w.wsub, w.probe,
             )  # fmt: skip
             if reset_trigger(
                 gap, cfg.reset_threshold, cfg.average_drop, cfg.reset_alpha_fast,
                 cfg.reset_alpha_slow, w.reset_avg,
             ):  # fmt: skip
-                out.flags[k] = FLAG_RESET
+                out.flags[k] = FLAG_RESET | (FLAG_PROPOSED if prop else 0)
                 return k, P, Q, lw, cand, uniform_lw, lw_off
         if cfg.temper_fraction > 0.0 and rows.shape[0] > 0:
             n = P.shape[1]
             chunks = (n + CHUNK - 1) // CHUNK
             if _tempering_needed(w.sums, chunks, cfg.temper_fraction * n):
-                out.flags[k] = FLAG_TEMPER
+                out.flags[k] = FLAG_TEMPER | (FLAG_PROPOSED if prop else 0)
                 return k, P, Q, lw, cand, uniform_lw, lw_off
         flags, uniform_lw, lw_off = FINISH(
             geo, cfg, ext, P, lw, cand, buf.streams, buf.ref, buf.avg, w, out, k, rows.shape[0] > 0,
@@ -736,7 +780,7 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
         if flags & FLAG_UPDATED:
             lw, cand = cand, lw
         pending = (flags & FLAG_RESAMPLED) != 0
-        out.flags[k] = flags
+        out.flags[k] = flags | (FLAG_PROPOSED if prop else 0)
         k += 1
         if (flags & FLAG_RECOVERED) and cfg.stop_on_degenerate:
             break

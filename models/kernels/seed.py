@@ -88,6 +88,46 @@ def pylon_d2(rec, row, P, lo, m, out):
             out[j] = (rx * rx + ry * ry) * inv_var
 
 
+#: Components of one pylon row's residual.
+PYLON_RESIDUAL_DIM = 2
+
+
+@kernel
+def pylon_residual(rec, row, P, lo, m, out, o0):
+    """The row's residual ``observed - predict`` per particle into ``out[o0:o0 + 2]`` (what
+    :func:`pylon_d2` squares; the models' ``residual(observed(row, x), predict(x, row))``)."""
+    lx = row[0]
+    ly = row[1]
+    px = P[rec.ix, lo : lo + m]
+    py = P[rec.iy, lo : lo + m]
+    pc = P[rec.icos, lo : lo + m]
+    ps = P[rec.isin, lo : lo + m]
+    ox = out[o0]
+    oy = out[o0 + 1]
+    mx = rec.lm_x
+    my = rec.lm_y
+    if rec.lidar_frame == 0:
+        for j in range(m):
+            ox[j] = (lx * ps[j] + ly * pc[j]) - (mx - px[j])
+            oy[j] = (-lx * pc[j] + ly * ps[j]) - (my - py[j])
+    else:
+        for j in range(m):
+            dx = mx - px[j]
+            dy = my - py[j]
+            ox[j] = lx - (ps[j] * dx - pc[j] * dy)
+            oy[j] = ly - (pc[j] * dx + ps[j] * dy)
+
+
+@kernel
+def pylon_noise(rec, row, R, o0):
+    """The row's noise covariance ``sigma^2 I`` into the block ``R[o0:o0 + 2, o0:o0 + 2]``."""
+    v = rec.sigma * rec.sigma
+    R[o0, o0] = v
+    R[o0 + 1, o0 + 1] = v
+    R[o0, o0 + 1] = 0.0
+    R[o0 + 1, o0] = 0.0
+
+
 @kernel
 def pylon_loglik(rec, row, P, lo, m, out):
     """``log N(row; h(x), sigma^2 I)`` per particle."""

@@ -4,7 +4,11 @@ Recommended import: ``from models.kernels import speed`` (numba; imported by the
 
 Same conventions as :mod:`models.kernels.seed`; they mirror
 :meth:`models.motion.SpeedStateMotion.sample` (draws ``Z[0..3]``: x, y, yaw, speed) and
-:meth:`models.motion.ImuAccelMotion.sample` (draws ``Z[0..2]``: a_x, a_y, yaw).
+:meth:`models.motion.ImuAccelMotion.sample` (draws ``Z[0..2]``: a_x, a_y, yaw). The speed
+state's :meth:`~models.motion.SpeedStateMotion.mean` and
+:meth:`~models.motion.SpeedStateMotion.noise_cov` have kernels too (:func:`speed_mean`,
+:func:`speed_noise`: what the linearised proposal needs, :mod:`estimators.compiled.proposal`);
+the IMU model's noise enters through the yaw, not additively, and has none.
 """
 
 from __future__ import annotations
@@ -66,6 +70,48 @@ def speed_sample(rec, sv, src, s0, dst, d0, m, U, Z):
         s, c = vsincos(yaw)
         pc[j] = c
         ps[j] = s
+
+
+@kernel
+def speed_mean(rec, sv, src, s0, dst, d0, m):
+    """The noise-free move (:meth:`models.motion.SpeedStateMotion.mean`), with the cos/sin
+    rows of its yaw; reads the rows ``SPEED_READS`` of ``src``."""
+    cc = sv[0]
+    sc = sv[1]
+    wc = sv[2]
+    dt = sv[3]
+    sn, cs = vsincos(wc)
+    sx = src[0, s0 : s0 + m]
+    sy = src[1, s0 : s0 + m]
+    sv_ = src[3, s0 : s0 + m]
+    px = dst[0, d0 : d0 + m]
+    py = dst[1, d0 : d0 + m]
+    pt = dst[2, d0 : d0 + m]
+    pv = dst[3, d0 : d0 + m]
+    pc = dst[4, d0 : d0 + m]
+    ps = dst[5, d0 : d0 + m]
+    for j in range(m):
+        v = sv_[j]
+        px[j] = sx[j] + v * cc * dt
+        py[j] = sy[j] + v * sc * dt
+        pv[j] = v
+        pt[j] = wc
+        pc[j] = cs
+        ps[j] = sn
+
+
+@kernel
+def speed_noise(rec, sv, q):
+    """The step's noise covariance ``q`` (:meth:`models.motion.SpeedStateMotion.noise_cov`),
+    the same for every particle."""
+    d = max(sv[3], 0.0)
+    for a in range(4):
+        for b in range(4):
+            q[a, b] = 0.0
+    q[0, 0] = rec.sigma_pos * rec.sigma_pos * d
+    q[1, 1] = rec.sigma_pos * rec.sigma_pos * d
+    q[2, 2] = rec.sigma_yaw * rec.sigma_yaw
+    q[3, 3] = rec.sigma_speed * rec.sigma_speed * d
 
 
 @kernel

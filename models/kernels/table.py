@@ -25,6 +25,19 @@ Kernel signatures (``m`` particles of a chunk; rows as in :mod:`models.kernels.r
 * measurement ``invert(rec, row, T, j, e0, e1)``: state ``j`` of ``T`` moved to a pose
   consistent with the row, given its yaw, with the row's noise from the standard normals
   ``e0, e1`` (what resetting's per-update resets need; ``None`` if the model has none).
+
+The linearised proposal (:mod:`estimators.compiled.proposal`) needs four more, ``None`` where
+a model has none (a filter with the proposal and such a model runs on the numpy path):
+
+* motion ``mean(rec, sv, src, s0, dst, d0, m)``: the noise-free move (the model's ``mean``),
+  every state row and the yaw's cos/sin rows of ``dst`` written, reading only ``reads``;
+* motion ``noise(rec, sv, q)``: the step's additive Gaussian noise covariance ``(d, d)`` (the
+  model's ``noise_cov``), the same for every particle: only a model whose noise is additive,
+  Gaussian and state-independent has these two;
+* measurement ``residual(rec, row, P, lo, m, out, o0)``: the row's residual
+  ``observed - predict`` (``res_dim`` components) into ``out[o0:o0 + res_dim, :m]``;
+* measurement ``noise(rec, row, R, o0)``: the row's noise covariance into the block of ``R``
+  at ``o0``.
 """
 
 from __future__ import annotations
@@ -47,6 +60,8 @@ class MotionEntry(NamedTuple):
     uniforms: int
     normals: int
     reads: tuple[int, ...] | None = None
+    mean: Callable[..., Any] | None = None
+    noise: Callable[..., Any] | None = None
 
 
 class MeasurementEntry(NamedTuple):
@@ -55,6 +70,9 @@ class MeasurementEntry(NamedTuple):
     loglik: Callable[..., Any]
     d2: Callable[..., Any] | None
     invert: Callable[..., Any] | None = None
+    residual: Callable[..., Any] | None = None
+    noise: Callable[..., Any] | None = None
+    res_dim: int = 0
 
 
 MOTION: dict[type, MotionEntry] = {
@@ -67,6 +85,8 @@ MOTION: dict[type, MotionEntry] = {
         speed.SPEED_UNIFORMS,
         speed.SPEED_NORMALS,
         speed.SPEED_READS,
+        speed.speed_mean,
+        speed.speed_noise,
     ),
     records.ImuAccelRecord: MotionEntry(
         speed.imu_prepare, speed.imu_sample, speed.IMU_UNIFORMS, speed.IMU_NORMALS, speed.IMU_READS
@@ -80,7 +100,14 @@ MOTION: dict[type, MotionEntry] = {
 }
 
 MEASUREMENT: dict[type, MeasurementEntry] = {
-    records.PylonRecord: MeasurementEntry(seed.pylon_loglik, seed.pylon_d2, seed.pylon_invert),
+    records.PylonRecord: MeasurementEntry(
+        seed.pylon_loglik,
+        seed.pylon_d2,
+        seed.pylon_invert,
+        seed.pylon_residual,
+        seed.pylon_noise,
+        seed.PYLON_RESIDUAL_DIM,
+    ),
     records.RangeBearingRecord: MeasurementEntry(
         range_bearing.range_bearing_loglik, range_bearing.range_bearing_d2
     ),
@@ -99,13 +126,17 @@ def register_motion(
     uniforms: int,
     normals: int,
     reads: tuple[int, ...] | None = None,
+    mean: Callable[..., Any] | None = None,
+    noise: Callable[..., Any] | None = None,
 ) -> None:
     """Make the engine run ``prepare``/``sample`` (jitted) for motion records of type
     ``record`` (a flat ``NamedTuple``), drawing ``uniforms`` and ``normals`` per particle;
-    ``reads`` lists the rows of ``src`` that ``sample`` reads (``None``, the default: all,
-    always safe; a row left out but read gives wrong particles after a resampling)."""
+    ``reads`` lists the rows of ``src`` that ``sample`` (and ``mean``) read (``None``, the
+    default: all, always safe; a row left out but read gives wrong particles after a
+    resampling). ``mean`` and ``noise``: the linearised proposal's kernels (module
+    docstring)."""
     rows = None if reads is None else tuple(sorted({int(r) for r in reads}))
-    MOTION[record] = MotionEntry(prepare, sample, int(uniforms), int(normals), rows)
+    MOTION[record] = MotionEntry(prepare, sample, int(uniforms), int(normals), rows, mean, noise)
 
 
 def register_measurement(
@@ -114,7 +145,11 @@ def register_measurement(
     loglik: Callable[..., Any],
     d2: Callable[..., Any] | None = None,
     invert: Callable[..., Any] | None = None,
+    residual: Callable[..., Any] | None = None,
+    noise: Callable[..., Any] | None = None,
+    res_dim: int = 0,
 ) -> None:
     """Make the engine run ``loglik`` (``d2`` for a Student-t likelihood, ``invert`` for
-    resetting's per-update resets) for measurement records of type ``record``."""
-    MEASUREMENT[record] = MeasurementEntry(loglik, d2, invert)
+    resetting's per-update resets; ``residual``, ``noise`` and ``res_dim`` for the linearised
+    proposal) for measurement records of type ``record``."""
+    MEASUREMENT[record] = MeasurementEntry(loglik, d2, invert, residual, noise, int(res_dim))
