@@ -436,7 +436,7 @@ def test_prepare_compiles_only_what_the_filter_runs() -> None:
 
 
 @pytest.mark.parametrize("n", [1, 5, rs.CHUNK, 2 * rs.CHUNK + 37])
-def test_multinomial_tables_by_chunk_match_the_serial_walk(n: int) -> None:
+def test_multinomial_tables_by_chunk_match_the_serial_table(n: int) -> None:
     """The chunked global cumulative weight and bucket table (run in parallel in the
     parallel engine) equal the serial global_cumulative and bucket_table, with runs of zero
     weights across chunk edges."""
@@ -471,7 +471,8 @@ def test_multinomial_tables_by_chunk_match_the_serial_walk(n: int) -> None:
 )
 def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float]) -> None:
     """The multinomial bucket table gives exactly the binary search's ancestors (zero weights:
-    repeated cumulative values; draws on and just below bucket edges included)."""
+    repeated cumulative values, so buckets of four or more particles; draws on and just below
+    bucket edges included)."""
     w = np.array(weights)
     if w.sum() == 0:
         w[-1] = 1.0
@@ -485,6 +486,9 @@ def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float])
     ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total
     ref_cum[-1] = 1.0
     np.testing.assert_array_equal(g, ref_cum)
+    # The table: each bucket's first particle, counted (the last particle never counts).
+    buckets = np.floor(ref_cum[:-1] * n)
+    np.testing.assert_array_equal(tab, [np.count_nonzero(buckets < b) for b in range(n)])
     edges = [b / n for b in range(n)] + [np.nextafter(b / n, 0.0) for b in range(1, n)]
     for u in list(draws) + edges:
         want = min(int(np.searchsorted(ref_cum, u, side="right")), n - 1)

@@ -8,8 +8,10 @@ a global cumulative array: chunk ``c`` keeps its local running sum ``lc`` and tw
 the global cumulative weight of particle ``k`` in chunk ``c`` is
 ``(offs[c] + fac[c] lc[k]) / total`` (:func:`gcum`). The ordered schemes (systematic,
 stratified) walk it with the chunk's factors at hand; multinomial draws and residual
-resampling's remainder use an exact bucket table (:func:`bucket_table`), O(1) expected per
-draw, the same ancestors as a binary search.
+resampling's remainder use a bucket table (:func:`bucket_table`, built by counting the
+particles of each bucket, without a search) from which :func:`bucket_search` locates a draw
+with four comparisons and no branch in the common case: O(1) per draw, exactly the ancestors
+of a binary search.
 """
 
 from __future__ import annotations
@@ -212,25 +214,70 @@ def global_cumulative(lc, offs, fac, inv_total, n):
 
 
 @_jit
-def bucket_table(gc, n, tab):
-    """``tab[b] = min(#{k : gc[k] <= b / n}, n - 1)`` for the cumulative weights ``gc``, so a
-    draw ``u`` is located from ``tab[floor(u n)]`` in a step or two on average instead of a
-    binary search (multinomial draws, residual resampling's remainder)."""
+def bucket_chunk(gc, n, lo, hi, tab):
+    """Buckets ``lo .. hi-1`` of :func:`bucket_table`: the first particle from a binary
+    search, then each particle counted into the bucket after its own and the counts summed
+    (no search per bucket: a bucket holds one particle on average, so a walk would mispredict
+    a branch per bucket)."""
     k = 0
-    for b in range(n):
-        u = b / n
-        while k < n - 1 and gc[k] <= u:
-            k += 1
-        tab[b] = k
+    top = n - 1
+    while k < top:  # the first k < n - 1 whose bucket is >= lo
+        mid = (k + top) >> 1
+        if np.int64(gc[mid] * n) < lo:
+            k = mid + 1
+        else:
+            top = mid
+    first = k
+    for b in range(lo, hi):
+        tab[b] = 0
+    while k < n - 1:
+        nxt = np.int64(gc[k] * n) + 1  # the bucket after k's
+        if nxt >= hi:
+            break
+        if nxt > lo:  # always, for ascending gc
+            tab[nxt] += 1
+        k += 1
+    acc = first
+    for b in range(lo, hi):
+        acc += tab[b]
+        tab[b] = acc
+
+
+@_jit
+def bucket_table(gc, n, tab):
+    """``tab[b]`` = the number of ``k < n - 1`` with ``floor(gc[k] n) < b``, for the ascending
+    cumulative weights ``gc``: the particle where a draw ``u`` of bucket ``b = floor(u n)``
+    starts its search (:func:`bucket_search`; multinomial draws, residual resampling's
+    remainder)."""
+    bucket_chunk(gc, n, 0, n, tab)
+
+
+_U1 = np.uint64(1)
+_U2 = np.uint64(2)
+_U3 = np.uint64(3)
 
 
 @_jit
 def bucket_search(gc, tab, n, u):
-    """``min(#{k : gc[k] <= u}, n - 1)`` from the bucket table (exact: it walks back if
-    ``u n`` rounded up into the next bucket)."""
+    """``min(#{k : gc[k] <= u}, n - 1)`` from the bucket table, exactly (whatever the table
+    holds: a start outside the answer's window falls back to a walk).
+
+    The answer is ``tab[b]`` plus the number of the bucket's particles at or below ``u``:
+    usually fewer than four, counted from four comparisons added up (no branch to mispredict;
+    unsigned indices, so no negative-index wrap). A start past the answer (``u n`` rounded up
+    into the next bucket) or four particles at or below ``u`` walk instead.
+    """
     b = np.int64(u * n)
     b = b if b < n else n - 1
-    k = tab[b]
+    k = tab[np.uint64(b)]
+    if k + 4 < n and (k == 0 or gc[np.uint64(k - 1)] <= u):
+        ku = np.uint64(k)
+        c = (np.int64(gc[ku] <= u) + np.int64(gc[ku + _U1] <= u)) + (
+            np.int64(gc[ku + _U2] <= u) + np.int64(gc[ku + _U3] <= u)
+        )
+        if c < 4:
+            return k + c
+        k += 4
     while k > 0 and gc[k - 1] > u:
         k -= 1
     while k < n - 1 and gc[k] <= u:
@@ -241,7 +288,7 @@ def bucket_search(gc, tab, n, u):
 def multinomial_tables(lc, offs, fac, inv_total, tab):
     """:func:`global_cumulative` and :func:`bucket_table` by chunk (in parallel in the
     parallel variant): ``lc`` becomes the global cumulative weight, then each chunk of buckets
-    starts from a binary search and walks as :func:`bucket_table` does (the same table)."""
+    is counted by :func:`bucket_chunk` (the same table)."""
     n = lc.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
@@ -249,13 +296,7 @@ def multinomial_tables(lc, offs, fac, inv_total, tab):
     lc[n - 1] = 1.0
     for c in prange(n_chunks):
         lo = c * CHUNK
-        hi = min(n, lo + CHUNK)
-        k = _search_right(lc, 0, n - 1, lo / n)
-        for b in range(lo, hi):
-            u = b / n
-            while k < n - 1 and lc[k] <= u:
-                k += 1
-            tab[b] = k
+        bucket_chunk(lc, n, lo, min(n, lo + CHUNK), tab)
 
 
 def resample_pass(lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
