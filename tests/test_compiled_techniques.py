@@ -618,3 +618,36 @@ def test_tempered_run_same_seed_same_run_whatever_the_threads_or_calls(
         numba.set_num_threads(before)
     assert_same(one, many)
     assert_same(go(whole=False), one)
+
+
+@pytest.mark.parametrize(
+    ("kw", "full"),
+    [
+        ({}, False),
+        ({"regularisation": Regularisation()}, True),
+        ({"resetting": Resetting(init_fraction=1.0, reset=False)}, False),
+        ({"resetting": Resetting(init_fraction=1.0, reset=True)}, True),
+        ({"kld": KLDSampling(min_particles=100, max_particles=1000)}, True),
+        ({"tempering": Tempering()}, True),
+    ],
+)
+def test_engine_compiles_technique_kernels_only_for_runs_that_use_them(
+    kw: dict[str, Any], full: bool
+) -> None:
+    """A PF with none of the in-kernel techniques runs the plain engine, whose technique
+    kernels are the no-ops of ``step._TECHNIQUES_OFF`` (so they are never compiled); any such
+    technique selects the full engine (nothing is compiled here: the bindings are read)."""
+    pf = make_pf(1000, True, **kw)
+    assert isinstance(pf, CompiledParticleFilter)
+    dispatcher = pf._episode(engine)
+    bound = dispatcher.py_func.__globals__
+    if full:
+        assert bound["reset_probe"] is engine.reset_probe
+        assert bound["reset_trigger"] is engine.reset_trigger
+    else:
+        for name, off in engine._TECHNIQUES_OFF.items():
+            assert bound[name] is off, name
+    finish = bound["FINISH"].py_func.__globals__
+    assert (finish["kld_ancestors"] is engine.kld_ancestors) == full
+    predict = bound["PREDICT_WEIGH"].py_func.__globals__
+    assert (predict["jitter_chunk"] is engine.jitter_chunk) == full

@@ -274,7 +274,19 @@ class CompiledParticleFilter:
     def _episode(self, step: Any) -> Any:
         plan = self._plan
         tag = step.record_tag(plan.motion, plan.measurement, plan.likelihood)
-        return step.episode(self.variant, tag)
+        return step.episode(self.variant, tag, techniques=self._techniques)
+
+    @property
+    def _techniques(self) -> bool:
+        """Whether a robustness technique runs in the kernel (else the plain engine, which
+        compiles faster, serves the run)."""
+        rst = self.resetting
+        return (
+            self.regularisation is not None
+            or (rst is not None and rst.reset)
+            or self.kld is not None
+            or self.tempering is not None
+        )
 
     def _probe(self) -> int:
         rst = self.resetting

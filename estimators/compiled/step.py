@@ -33,6 +33,12 @@ Serial and parallel: every pass is compiled twice from the same source, a serial
 and the episode twice, each calling its own passes, so a run compiles only the one it uses.
 Both give bit-identical results: reductions are done per chunk, then over chunks in order.
 
+Plain and full: numba types and compiles every function a kernel can call, taken branch or
+not, so the kernels of the robustness techniques (:mod:`estimators.compiled.techniques`) would
+add about a quarter to the compile time of every run. :func:`episode` builds a plain engine,
+with those kernels bound to no-ops, for filters that use none of them, and the full engine for
+the others (:attr:`estimators.compiled.filter.CompiledParticleFilter._techniques` chooses).
+
 Vectorisation: the per-particle loops run over chunk-local views indexed from 0 (so LLVM sees
 non-negative indices) and call only :func:`models.kernels.vmath.vexp` and
 :func:`~models.kernels.vmath.vsincos`, branch-free ``exp`` and ``sincos`` (numba's
@@ -752,11 +758,54 @@ def _episode(mrec, qrec, lrec, ext, geo, cfg, buf, w, inp, out, k0, k1, uniform_
 
 
 _PASSES = {"serial": (False, "_serial"), "parallel": (True, "_parallel")}
-_SHARED: dict[str, tuple[Any, Any]] = {}
-_EPISODES: dict[tuple[str, str], Any] = {}
 
 
-def episode(variant: str, tag: str = "") -> Any:
+@nb.njit(cache=True)
+def _off_jitter(G, lo, m, geo, dims, root, stream):
+    """Regularisation's jitter in an engine compiled without the techniques: never called
+    (``Settings.reg_h`` is 0 there), it keeps the technique's kernel out of the compile."""
+
+
+@nb.njit(cache=True)
+def _off_regularise(cov, dims, h, root, rooted):
+    """See :func:`_off_jitter` (regularisation's bandwidth)."""
+
+
+@nb.njit(cache=True)
+def _off_kld(P, geo, cfg, lc, tab, stream, anc, keys, used):
+    """See :func:`_off_jitter` (KLD-sampling, ``Settings.kld`` False)."""
+    return 0
+
+
+@nb.njit(cache=True)
+def _off_probe(lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, fit, stream, wsub, probe):
+    """See :func:`_off_jitter` (resetting's probe, ``Settings.reset`` False)."""
+    return 0.0
+
+
+@nb.njit(cache=True)
+def _off_trigger(gap, threshold, average_drop, alpha_fast, alpha_slow, avg):
+    """See :func:`_off_jitter` (resetting's trigger)."""
+    return False
+
+
+#: The technique kernels an engine compiled without the robustness techniques binds instead.
+#: numba types and compiles every function a kernel calls, whether or not a branch runs, so
+#: the plain engine (every run whose PF has none of regularisation, resetting, KLD-sampling
+#: and tempering) compiles about a quarter faster than the full one.
+_TECHNIQUES_OFF = {
+    "jitter_chunk": _off_jitter,
+    "regularise_resampled": _off_regularise,
+    "kld_ancestors": _off_kld,
+    "reset_probe": _off_probe,
+    "reset_trigger": _off_trigger,
+}
+_PASSES_OF: dict[str, dict[str, Any]] = {}
+_SHARED: dict[tuple[str, bool], tuple[Any, Any]] = {}
+_EPISODES: dict[tuple[str, str, bool], Any] = {}
+
+
+def episode(variant: str, tag: str = "", techniques: bool = True) -> Any:
     """The episode dispatcher of ``variant`` (``"serial"`` or ``"parallel"``), compiled on
     first use of each signature.
 
@@ -764,31 +813,37 @@ def episode(variant: str, tag: str = "") -> Any:
     (a user's kernels; see :func:`record_tag`) into dispatchers of their own: numba keeps one
     cache index per function, and an index that names a user's record type cannot be read by
     a process that cannot import that user's module.
+
+    ``techniques=False`` gives the plain engine, whose technique kernels are no-ops
+    (``_TECHNIQUES_OFF``): only for settings with every technique off
+    (``reg_h == 0``, ``reset``, ``kld`` False, ``temper_fraction == 0``).
     """
-    key = (variant, tag)
+    key = (variant, tag, techniques)
     if key not in _EPISODES:
-        par, sfx = _PASSES[variant]
-        if variant not in _SHARED:
-            _SHARED[variant] = (
-                _variant(
-                    _finish,
-                    sfx,
-                    False,
-                    REWEIGH=_variant(reweigh, sfx, par),
-                    RESAMPLE=_variant(rs.resample_pass, sfx, par),
-                    TABLES=_variant(rs.multinomial_tables, sfx, par),
-                ),
-                _variant(gather, sfx, par),
+        par, base = _PASSES[variant]
+        off = {} if techniques else _TECHNIQUES_OFF
+        sfx = base if techniques else base + "_plain"
+        if variant not in _PASSES_OF:
+            _PASSES_OF[variant] = {
+                "REWEIGH": _variant(reweigh, base, par),
+                "RESAMPLE": _variant(rs.resample_pass, base, par),
+                "TABLES": _variant(rs.multinomial_tables, base, par),
+            }
+        if (variant, techniques) not in _SHARED:
+            _SHARED[(variant, techniques)] = (
+                _variant(_finish, sfx, False, **_PASSES_OF[variant], **off),
+                _variant(gather, sfx, par, **off),
             )
-        finish, gather_ = _SHARED[variant]
+        finish, gather_ = _SHARED[(variant, techniques)]
         own = sfx + (f"_{tag}" if tag else "")
         _EPISODES[key] = _variant(
             _episode,
             own,
             False,
-            PREDICT_WEIGH=_variant(predict_weigh, own, par),
+            PREDICT_WEIGH=_variant(predict_weigh, own, par, **off),
             FINISH=finish,
             GATHER=gather_,
+            **off,
         )
     return _EPISODES[key]
 
