@@ -3,12 +3,12 @@
 Recommended import: ``from estimators.compiled import cache``.
 
 Every kernel is compiled with ``cache=True``: the machine code of each specialisation (one per
-combination of model records, serial or parallel, plain or with the robustness techniques) is written next to its source, under
-``__pycache__`` (or ``NUMBA_CACHE_DIR``), the first time a run needs it, and loaded by later
-runs in well under a second. numba invalidates a cached function when its own source file
-changes, not when a function it calls from another file does: after editing a kernel in
-:mod:`models.kernels` or :mod:`estimators.compiled`, run :func:`clear` (``python -m
-estimators.compiled.cache --clear``).
+combination of model records, serial or parallel, plain or with the robustness techniques) is
+written next to its source, under ``__pycache__`` (or ``NUMBA_CACHE_DIR``), the first time a
+run needs it, and loaded by later runs in well under a second. numba invalidates a cached
+function when its own source file changes, not when a function it calls from another file
+does: after editing a kernel in :mod:`models.kernels` or :mod:`estimators.compiled`, run
+:func:`clear` (``python -m estimators.compiled.cache --clear``).
 """
 
 from __future__ import annotations
