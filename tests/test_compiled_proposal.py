@@ -77,7 +77,13 @@ def test_proposal_identical_to_numpy_with_the_same_draws(
 
 
 def test_factory_compiles_the_proposal_where_the_models_have_its_kernels() -> None:
-    assert isinstance(_pf(100, "auto"), CompiledParticleFilter)
+    """The speed state with a pylon model: compiled, on the full engine (whose proposal
+    kernels are the real ones); the IMU motion (noise through the yaw, no such kernels): the
+    numpy path, and one error line with ``compiled=true``."""
+    pf = _pf(100, "auto")
+    assert isinstance(pf, CompiledParticleFilter)
+    bound = pf._episode(engine).py_func.__globals__
+    assert bound["step_noise"] is not engine._off_step_noise
     imu = ImuAccelMotion()
     kw = {
         "motion": imu,

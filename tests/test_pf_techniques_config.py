@@ -24,6 +24,13 @@ def _pf(*overrides: str) -> ParticleFilter:
     return est
 
 
+def _any_pf(*overrides: str) -> ParticleFilter | CompiledParticleFilter:
+    cfg = compose(["dataset=sim", "dataset.n_steps=300", *overrides])
+    est = wiring.build_estimator(cfg, wiring.build_dataset(dict(cfg["dataset"])))
+    assert isinstance(est, ParticleFilter | CompiledParticleFilter)
+    return est
+
+
 def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
     for overrides in ((), ("experiment=lab4_report",)):
         # Every technique off: the factory takes the compiled path (which has none of them).
@@ -36,14 +43,18 @@ def test_defaults_and_lab4_report_keep_every_technique_off() -> None:
 
 
 def test_speed_lidar_preset_turns_on_resetting_and_regularisation() -> None:
-    pf = _pf("experiment=speed_lidar", "estimator=pf")
-    assert pf.regularisation == Regularisation(scale=0.8)
-    assert pf.proposal == LinearisedProposal()
-    assert isinstance(pf.resetting, Resetting)
-    assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
-    assert pf.resetting.average_drop == 3.0
-    assert pf.tempering is None and pf.kld is None
-    assert not pf.uses_compiled
+    """The preset's techniques, on both paths (every one has a kernel with these models)."""
+    for pf in (
+        _any_pf("experiment=speed_lidar", "estimator=pf"),
+        _pf("experiment=speed_lidar", "estimator=pf", "estimator.compiled=false"),
+    ):
+        assert pf.regularisation == Regularisation(scale=0.8)
+        assert pf.proposal == LinearisedProposal()
+        assert isinstance(pf.resetting, Resetting)
+        assert pf.resetting.init_fraction == 1.0 and pf.resetting.reset
+        assert pf.resetting.average_drop == 3.0
+        assert pf.tempering is None and pf.kld is None
+    assert _any_pf("experiment=speed_lidar", "estimator=pf").uses_compiled
 
 
 def test_each_technique_is_an_option() -> None:

@@ -88,6 +88,39 @@ def test_skipped_without_measurement_or_without_process_noise() -> None:
     assert prop.propose(prev, CONTROL, 0.0, Z, MOTION, _Position(), rng) is None
 
 
+@dataclass(frozen=True)
+class _BlindRight(_Position):
+    """:class:`_Position` whose prediction is NaN right of x = 0.5 (a model that cannot
+    linearise there)."""
+
+    def predict(self, states: FloatArray, row: FloatArray) -> FloatArray:
+        out = np.array(np.asarray(states)[:, :2], dtype=np.float64)
+        out[np.asarray(states)[:, 0] > 0.5] = np.nan
+        return out
+
+
+def test_a_particle_whose_proposal_fails_is_drawn_from_the_motion_model() -> None:
+    """Particles where the linearisation is NaN get ``x = f + chol(Q) eps`` and correction 0
+    (the bootstrap's draw and weight); the others are the proposal's, as if alone."""
+    prev = np.zeros((6, 4))
+    prev[:, 3] = 0.5
+    prev[3:, 0] = 1.0  # right of 0.5: no proposal there
+    prop = LinearisedProposal()
+    out = prop.propose(prev, CONTROL, 0.1, Z, MOTION, _BlindRight(), np.random.default_rng(5))
+    assert out is not None
+    x, corr = out
+    eps = np.random.default_rng(5).standard_normal((6, 4))
+    f = MOTION.mean(prev, CONTROL, 0.1)
+    q_chol = np.linalg.cholesky(MOTION.noise_cov(prev[0], CONTROL, 0.1))
+    np.testing.assert_allclose(x[3:], f[3:] + eps[3:] @ q_chol.T, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(corr[3:], 0.0)
+    good = prop.propose(prev[:3], CONTROL, 0.1, Z, MOTION, _Position(), np.random.default_rng(5))
+    assert good is not None
+    np.testing.assert_allclose(x[:3], good[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(corr[:3], good[1], rtol=1e-12, atol=1e-12)
+    assert np.all(np.isfinite(corr[:3])) and np.all(corr[:3] != 0.0)
+
+
 def test_pf_with_the_proposal_keeps_the_weights_even() -> None:
     """A 2 cm position fix against 5 cm/sqrt(s) of process noise and a speed random walk, five
     1 s steps: the bootstrap PF's mean ESS is 121 of 1000, the proposal's 672 (its weights

@@ -317,6 +317,7 @@ class CompiledParticleFilter:
             or (rst is not None and rst.reset)
             or self.kld is not None
             or self.tempering is not None
+            or self.proposal is not None
         )
 
     def _probe(self) -> int:

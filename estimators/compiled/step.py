@@ -833,16 +833,29 @@ def _off_trigger(gap, threshold, average_drop, alpha_fast, alpha_slow, avg):
     return False
 
 
+@nb.njit(cache=True)
+def _off_step_noise(mrec, sv, q, qchol):
+    """See :func:`_off_jitter` (the linearised proposal, ``Settings.proposal`` False)."""
+    return False
+
+
+@nb.njit(cache=True)
+def _off_propose(mrec, qrec, geo, sv, q, qchol, rows, src, s0, P, lo, m, Z, fd_step, corr):
+    """See :func:`_off_jitter` (the linearised proposal's draws)."""
+
+
 #: The technique kernels an engine compiled without the robustness techniques binds instead.
 #: numba types and compiles every function a kernel calls, whether or not a branch runs, so
-#: the plain engine (every run whose PF has none of regularisation, resetting, KLD-sampling
-#: and tempering) compiles about a quarter faster than the full one.
+#: the plain engine (every run whose PF has none of regularisation, resetting, KLD-sampling,
+#: tempering and the proposal) compiles about a quarter faster than the full one.
 _TECHNIQUES_OFF = {
     "jitter_chunk": _off_jitter,
     "regularise_resampled": _off_regularise,
     "kld_ancestors": _off_kld,
     "reset_probe": _off_probe,
     "reset_trigger": _off_trigger,
+    "step_noise": _off_step_noise,
+    "propose": _off_propose,
 }
 _PASSES_OF: dict[str, dict[str, Any]] = {}
 _SHARED: dict[tuple[str, bool], tuple[Any, Any]] = {}
@@ -860,7 +873,7 @@ def episode(variant: str, tag: str = "", techniques: bool = True) -> Any:
 
     ``techniques=False`` gives the plain engine, whose technique kernels are no-ops
     (``_TECHNIQUES_OFF``): only for settings with every technique off
-    (``reg_h == 0``, ``reset``, ``kld`` False, ``temper_fraction == 0``).
+    (``reg_h == 0``, ``reset``, ``kld``, ``proposal`` False, ``temper_fraction == 0``).
     """
     key = (variant, tag, techniques)
     if key not in _EPISODES:
