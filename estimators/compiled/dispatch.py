@@ -23,6 +23,7 @@ import numpy as np
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from estimators.compiled.streams import draw_fixed
 from models.kernels import records, table
 
 
@@ -70,6 +71,12 @@ def motion_sample(
     raise NotImplementedError("called from compiled code only")
 
 
+def motion_draws(rec: Any, st: Any, m: Any, U: Any, Z: Any) -> None:
+    """The chunk's draws for the motion record's ``sample``
+    (:func:`estimators.compiled.streams.draw_chunk`, the entry's counts compiled in)."""
+    raise NotImplementedError("called from compiled code only")
+
+
 def has_invert(measurement: Any) -> bool:
     """Whether the measurement record has an ``invert`` kernel (resetting's resets)."""
     entry = table.MEASUREMENT.get(type(measurement))
@@ -109,6 +116,17 @@ def _motion_prepare(rec, ctrl, dt, sv):
 
     def impl(rec, ctrl, dt, sv):
         fn(rec, ctrl, dt, sv)
+
+    return impl
+
+
+@overload(motion_draws)
+def _motion_draws(rec, st, m, U, Z):
+    entry = _entry("motion", rec)
+    nu, nz = entry.uniforms, entry.normals
+
+    def impl(rec, st, m, U, Z):
+        draw_fixed(st, m, U, Z, nu, nz)
 
     return impl
 

@@ -60,8 +60,8 @@ from numba.extending import overload
 
 from estimators.compiled import resample as rs
 from estimators.compiled import subtractive
-from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
-from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
+from estimators.compiled.dispatch import motion_draws, motion_prepare, motion_sample, row_loglik
+from estimators.compiled.streams import CHUNK, next_uniform
 from estimators.compiled.techniques import (
     jitter_chunk,
     kld_ancestors,
@@ -341,10 +341,10 @@ def predict_weigh(
                     g[j] = src[ac[j]]
             if jitter:
                 jitter_chunk(G, 0, m, geo, dims, root, streams[c])
-            draw_chunk(streams[c], m, U, Z)
+            motion_draws(mrec, streams[c], m, U, Z)
             motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
         else:
-            draw_chunk(streams[c], m, U, Z)
+            motion_draws(mrec, streams[c], m, U, Z)
             motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]

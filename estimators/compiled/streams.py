@@ -72,6 +72,9 @@ def _zig_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 ZIG_K, ZIG_W, ZIG_F = _zig_tables()
+#: ``ZIG_K`` as integers (its entries are whole numbers below 2**31): the fast path compares
+#: the draw's integer magnitude with it directly, the same test without a conversion.
+ZIG_KI = ZIG_K.astype(np.int64)
 ZIG_R = 3.442619855899
 
 
@@ -107,7 +110,7 @@ def next_uniform(st):
 def _normal(s0, s1, s2, s3):
     """One standard normal by the ziggurat (layer from the low 7 bits of an output, magnitude
     from its high 32 bits; the rare rejections draw further outputs)."""
-    kn, wn, fn = ZIG_K, ZIG_W, ZIG_F
+    kn, wn, fn = ZIG_KI, ZIG_W, ZIG_F
     s0, s1, s2, s3, r = _xo(s0, s1, s2, s3)
     iz = np.int64(r & _M7)
     hz = np.int64(r >> _U32) - _I31
@@ -135,12 +138,12 @@ def _normal(s0, s1, s2, s3):
             return s0, s1, s2, s3, hz * wn[iz]
 
 
-@kernel
-def draw_chunk(st, m, U, Z):
-    """The draws of one chunk of ``m`` particles in the engine's fixed order: per particle
-    ``j``, its uniforms ``U[0, j], U[1, j], ...`` then its normals ``Z[0, j], ...``."""
-    nu = U.shape[0]
-    nz = Z.shape[0]
+@nb.njit(inline="always")
+def draw_fixed(st, m, U, Z, nu, nz):
+    """:func:`draw_chunk` with ``nu`` and ``nz`` (the rows of ``U`` and ``Z`` it fills) known
+    to the caller: passed as compile-time constants (a motion model's counts, by
+    :func:`estimators.compiled.dispatch.motion_draws`), they let LLVM unroll the per-particle
+    loops, a third less time for the seed model's one uniform and one normal."""
     s0, s1, s2, s3 = st[0], st[1], st[2], st[3]
     for j in range(m):
         for k in range(nu):
@@ -150,6 +153,13 @@ def draw_chunk(st, m, U, Z):
             s0, s1, s2, s3, x = _normal(s0, s1, s2, s3)
             Z[k, j] = x
     st[0], st[1], st[2], st[3] = s0, s1, s2, s3
+
+
+@kernel
+def draw_chunk(st, m, U, Z):
+    """The draws of one chunk of ``m`` particles in the engine's fixed order: per particle
+    ``j``, its uniforms ``U[0, j], U[1, j], ...`` then its normals ``Z[0, j], ...``."""
+    draw_fixed(st, m, U, Z, U.shape[0], Z.shape[0])
 
 
 def draws(streams: np.ndarray, n: int, uniforms: int, normals: int) -> tuple[np.ndarray, ...]:
