@@ -60,7 +60,7 @@ from numba.extending import overload
 
 from estimators.compiled import resample as rs
 from estimators.compiled import subtractive
-from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
+from estimators.compiled.dispatch import motion_draws, motion_prepare, motion_sample, row_loglik
 from estimators.compiled.proposal import propose, step_noise
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
 from estimators.compiled.techniques import (
@@ -354,20 +354,22 @@ def predict_weigh(
                     g[j] = src[ac[j]]
             if jitter:
                 jitter_chunk(G, 0, m, geo, dims, root, streams[c])
-            draw_chunk(streams[c], m, U, Z)
             if prop:
+                draw_chunk(streams[c], m, U, Z)
                 if templates:
                     motion_sample(mrec, sv, G, 0, tmpl, lo, m, U, Z[d:])
                 propose(mrec, qrec, geo, sv, qn, qchol, rows, G, 0, P, lo, m, Z, fd_step, corr)
             else:
+                motion_draws(mrec, streams[c], m, U, Z)
                 motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
         else:
-            draw_chunk(streams[c], m, U, Z)
             if prop:
+                draw_chunk(streams[c], m, U, Z)
                 if templates:
                     motion_sample(mrec, sv, P, lo, tmpl, lo, m, U, Z[d:])
                 propose(mrec, qrec, geo, sv, qn, qchol, rows, P, lo, P, lo, m, Z, fd_step, corr)
             else:
+                motion_draws(mrec, streams[c], m, U, Z)
                 motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]
