@@ -3,15 +3,14 @@
 Recommended import: ``from estimators.compiled import resample``.
 
 They mirror :mod:`estimators.resampling` (``side="right"`` inverse CDF, last cumulative value
-pinned to 1) and :mod:`estimators.weights`. Inside a step the weights are never written out as
-a global cumulative array: chunk ``c`` keeps its local running sum ``lc`` and two factors, and
-the global cumulative weight of particle ``k`` in chunk ``c`` is
-``(offs[c] + fac[c] lc[k]) / total`` (:func:`gcum`). The ordered schemes (systematic,
-stratified) walk it with the chunk's factors at hand; multinomial draws and residual
-resampling's remainder use a bucket table (:func:`bucket_table`, built by counting the
-particles of each bucket, without a search) from which :func:`bucket_search` locates a draw
-with four comparisons and no branch in the common case: O(1) per draw, exactly the ancestors
-of a binary search.
+pinned to 1) and :mod:`estimators.weights`. Inside a step, chunk ``c`` keeps its local running
+sum of the weights ``lc`` and two factors, so the global cumulative weight of particle ``k`` in
+chunk ``c`` is ``(offs[c] + fac[c] lc[k]) / total``; resampling writes it out by chunk
+(:func:`chunk_cumulative`) with a bucket table over ``[0, 1)`` (:func:`bucket_table`, built
+by counting the particles of each bucket, without a search), from which
+:func:`bucket_search` locates a draw with four comparisons and no branch in the common case:
+O(1) per draw, exactly the ancestors of a binary search, for all four schemes (systematic
+and stratified positions, multinomial draws, residual resampling's remainder).
 """
 
 from __future__ import annotations
@@ -171,29 +170,6 @@ def residual_counts(w, m):
 
 
 @_jit
-def gcum(lc, offs, fac, inv_total, n, k):
-    """The global cumulative weight of particle ``k`` (the last one pinned to 1)."""
-    if k >= n - 1:
-        return 1.0
-    c = k // CHUNK
-    return (offs[c] + fac[c] * lc[k]) * inv_total
-
-
-@_jit
-def gsearch(lc, offs, fac, inv_total, n, u):
-    """``min(#{k : gcum(k) <= u}, n - 1)`` by binary search."""
-    lo = 0
-    hi = n
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if gcum(lc, offs, fac, inv_total, n, mid) <= u:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo if lo < n else n - 1
-
-
-@_jit
 def chunk_cumulative(lc, offs, fac, inv_total, n, c):
     """Chunk ``c`` of ``lc`` made the global cumulative weight in place."""
     lo = c * CHUNK
@@ -300,42 +276,27 @@ def multinomial_tables(lc, offs, fac, inv_total, tab):
 
 
 def resample_pass(lc, offs, fac, inv_total, kind, u0, streams, anc, tab):
-    """Pass 2: ancestors per output chunk (systematic offset ``u0``; stratified and
-    multinomial draw from the output chunk's stream) into ``anc``; the next motion step
-    gathers the survivors (:func:`estimators.compiled.step.predict_weigh`).
+    """Pass 2: ancestors per output chunk into ``anc`` (systematic: the offset ``u0``;
+    stratified and multinomial: draws from the output chunk's stream), each located by
+    :func:`bucket_search` in the global cumulative weight ``lc`` and its bucket table
+    (:func:`multinomial_tables`). The next motion step gathers the survivors
+    (:func:`estimators.compiled.step.predict_weigh`).
 
-    The global cumulative weight is ``(offs[c] + fac[c] lc[k]) / total`` for ``k`` in chunk
-    ``c``: the ordered schemes walk it with the chunk's two factors kept at hand, so the
-    cumulative weights are never written out (one parallel region per pass, not two).
+    Output ``j`` of systematic and stratified resampling lies in bucket ``j``: its table entry
+    is read in order, and its search costs no mispredicted branch, where a merge of the sorted
+    positions with the cumulative weight would mispredict about once per particle.
     """
     n = lc.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         lo = c * CHUNK
         hi = min(n, lo + CHUNK)
-        if kind == MULTINOMIAL:  # lc holds the global cumulative (_bucket_table)
+        if kind == MULTINOMIAL:
             for j in range(lo, hi):
                 anc[j] = bucket_search(lc, tab, n, next_uniform(streams[c]))
-        else:
-            k = -1
-            kc = 0
-            kend = 0
-            o = 0.0
-            f = 0.0
+        elif kind == SYSTEMATIC:
             for j in range(lo, hi):
-                off = u0 if kind == SYSTEMATIC else next_uniform(streams[c])
-                u = (j + off) / n
-                if k < 0:
-                    k = gsearch(lc, offs, fac, inv_total, n, u)
-                    kc = k // CHUNK
-                    o = offs[kc]
-                    f = fac[kc]
-                    kend = min(n, (kc + 1) * CHUNK)
-                while k < n - 1 and (o + f * lc[k]) * inv_total <= u:
-                    k += 1
-                    if k == kend and k < n:
-                        kc += 1
-                        o = offs[kc]
-                        f = fac[kc]
-                        kend = min(n, kend + CHUNK)
-                anc[j] = k
+                anc[j] = bucket_search(lc, tab, n, (j + u0) / n)
+        else:
+            for j in range(lo, hi):
+                anc[j] = bucket_search(lc, tab, n, (j + next_uniform(streams[c])) / n)

@@ -15,10 +15,9 @@ A step is two passes over the particles, both cut into the chunks of
    maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
    (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
    ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
-2. resampling by output chunk against the chunked cumulative weight
-   (:mod:`estimators.compiled.resample`; multinomial first builds its global cumulative
-   weight and bucket table by chunk too, in parallel); the next step's first pass gathers the
-   survivors.
+2. resampling: the global cumulative weight and its bucket table, built by chunk (in
+   parallel), then the ancestors by output chunk (:mod:`estimators.compiled.resample`); the
+   next step's first pass gathers the survivors.
 
 Mean and covariance come from sums of residuals ``r = x - ref`` about a reference point, the
 previous step's weighted mean (``ref``, kept with the particles), angle residuals wrapped:
@@ -619,8 +618,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
                         anc[det.shape[0] + j] = rs.bucket_search(rc, tab, n, next_uniform(st))
             else:
                 u0 = next_uniform(streams[chunks]) if resampler == rs.SYSTEMATIC else 0.0
-                if resampler == rs.MULTINOMIAL:
-                    TABLES(lc, w.offs, w.fac, inv, tab)
+                TABLES(lc, w.offs, w.fac, inv, tab)
                 RESAMPLE(lc, w.offs, w.fac, inv, resampler, u0, streams, anc, tab)
             uniform_lw = True
             lw_off = 0.0
