@@ -451,9 +451,9 @@ def test_multinomial_tables_by_chunk_match_the_serial_table(n: int) -> None:
     total = 0.0
     for c in range(chunks):
         part = w[c * rs.CHUNK : (c + 1) * rs.CHUNK] / fac[c]
-        lc[c * rs.CHUNK : (c + 1) * rs.CHUNK] = np.cumsum(part)
+        lc[c * rs.CHUNK : (c + 1) * rs.CHUNK] = part
         offs[c] = total
-        total += fac[c] * lc[min(n, (c + 1) * rs.CHUNK) - 1]
+        total += fac[c] * np.cumsum(part)[-1]
     want, want_tab = lc.copy(), np.empty(n, dtype=np.int64)
     rk.global_cumulative(want, offs, fac, 1.0 / total, n)
     rk.bucket_table(want, n, want_tab)
@@ -480,7 +480,7 @@ def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float])
     lc = np.cumsum(w)  # one chunk: the local cumulative is the global one before scaling
     offs, fac = np.zeros(1), np.ones(1)
     tab = np.empty(n, dtype=np.int64)
-    g = lc.copy()
+    g = w.copy()
     rk.global_cumulative(g, offs, fac, 1.0 / lc[-1], n)
     rk.bucket_table(g, n, tab)
     ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total

@@ -3,9 +3,10 @@
 Recommended import: ``from estimators.compiled import resample``.
 
 They mirror :mod:`estimators.resampling` (``side="right"`` inverse CDF, last cumulative value
-pinned to 1) and :mod:`estimators.weights`. Inside a step, chunk ``c`` keeps its local running
-sum of the weights ``lc`` and two factors, so the global cumulative weight of particle ``k`` in
-chunk ``c`` is ``(offs[c] + fac[c] lc[k]) / total``; resampling writes it out by chunk
+pinned to 1) and :mod:`estimators.weights`. Inside a step, chunk ``c`` keeps its weights
+relative to its own maximum ``lc`` and two factors, so the global cumulative weight of
+particle ``k`` in chunk ``c`` is ``(offs[c] + fac[c] acc[k]) / total``, ``acc`` the chunk's
+running sum of ``lc``; resampling writes it out by chunk
 (:func:`chunk_cumulative`) with a bucket table over ``[0, 1)`` (:func:`bucket_table`, built
 by counting the particles of each bucket, without a search), from which
 :func:`bucket_search` locates a draw with four comparisons and no branch in the common case:
@@ -171,19 +172,24 @@ def residual_counts(w, m):
 
 @_jit
 def chunk_cumulative(lc, offs, fac, inv_total, n, c):
-    """Chunk ``c`` of ``lc`` made the global cumulative weight in place."""
+    """Chunk ``c`` of ``lc``, the weights relative to the chunk's maximum, made the global
+    cumulative weight in place: the chunk's running sum ``acc``, then
+    ``(offs[c] + fac[c] acc) / total``, in one pass."""
     lo = c * CHUNK
     hi = min(n, lo + CHUNK)
     g = lc[lo:hi]
     o = offs[c]
     f = fac[c]
+    acc = 0.0
     for j in range(hi - lo):
-        g[j] = (o + f * g[j]) * inv_total
+        acc += g[j]
+        g[j] = (o + f * acc) * inv_total
 
 
 @_jit
 def global_cumulative(lc, offs, fac, inv_total, n):
-    """``lc`` made the global cumulative weight in place (last value pinned to 1)."""
+    """``lc`` (relative weights by chunk) made the global cumulative weight in place (last
+    value pinned to 1)."""
     for c in range((n + CHUNK - 1) // CHUNK):
         chunk_cumulative(lc, offs, fac, inv_total, n, c)
     lc[n - 1] = 1.0

@@ -12,7 +12,7 @@ A step is two passes over the particles, both cut into the chunks of
    :mod:`models.kernels.table`, since each row is a random-access copy after multinomial
    resampling), the candidate log-weights ``cand = lw + sum over rows of log p(row | x)`` (the
    likelihood kernel, one row at a time), then the chunk's weights relative to its own
-   maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
+   maximum (into ``lc``) and the chunk sums of :class:`Geometry`'s named columns
    (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
    ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
 2. resampling: the global cumulative weight and its bucket table, built by chunk (in
@@ -223,20 +223,58 @@ class Buffers(NamedTuple):
     avg: np.ndarray  #: (2,) augmented MCL's slow and fast log-likelihood averages (NaN: none)
 
 
+@nb.njit(inline="always")
+def _first_max(cd, m):
+    """``(max, first index of it)`` of ``cd[:m]`` over the values above ``-inf`` (NaN never
+    counts; ``(-inf, 0)`` if none): four running maxima over interleaved entries, so four
+    comparisons are in flight instead of one chain, then the largest, the lowest index on
+    ties (the serial scan's answer)."""
+    c0 = c1 = c2 = c3 = -np.inf
+    b0 = b1 = b2 = b3 = 0
+    m4 = m - m % 4
+    for j in range(0, m4, 4):
+        v0 = cd[j]
+        v1 = cd[j + 1]
+        v2 = cd[j + 2]
+        v3 = cd[j + 3]
+        if v0 > c0:
+            c0 = v0
+            b0 = j
+        if v1 > c1:
+            c1 = v1
+            b1 = j + 1
+        if v2 > c2:
+            c2 = v2
+            b2 = j + 2
+        if v3 > c3:
+            c3 = v3
+            b3 = j + 3
+    for j in range(m4, m):  # after every entry of lane 0, so its first maximum stays first
+        if cd[j] > c0:
+            c0 = cd[j]
+            b0 = j
+    cm = max(max(c0, c1), max(c2, c3))
+    bi = m
+    if c0 == cm:
+        bi = b0
+    if c1 == cm and b1 < bi:
+        bi = b1
+    if c2 == cm and b2 < bi:
+        bi = b2
+    if c3 == cm and b3 < bi:
+        bi = b3
+    return cm, bi
+
+
 @nb.njit(cache=True, fastmath=_FM, error_model="numpy")
 def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
-    """The chunk's maximum, relative weights (their running sum into ``lc``) and sums."""
+    """The chunk's maximum, weights relative to it (into ``lc``; the resampling makes them
+    cumulative, :func:`estimators.compiled.resample.chunk_cumulative`) and sums."""
     m = hi - lo
     cd = cand[lo:hi]
-    lcc = lc[lo:hi]
-    cm = -np.inf
-    bi = 0
-    for j in range(m):
-        if cd[j] > cm:
-            cm = cd[j]
-            bi = j
+    e = lc[lo:hi]
+    cm, bi = _first_max(cd, m)
     finite = cm > -np.inf and cm < np.inf
-    e = np.empty(m)
     s = 0.0
     s2 = 0.0
     for j in range(m):
@@ -246,10 +284,6 @@ def weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c):
         e[j] = x
         s += x
         s2 += x * x
-    acc = 0.0
-    for j in range(m):
-        acc += e[j]
-        lcc[j] = acc
     d = geo.d
     r = np.empty((d, m))
     for a in range(d):
@@ -347,23 +381,22 @@ def predict_weigh(
             motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]
+        ll = lc[lo:hi]  # the rows' log-likelihood, summed (lc's first use in the step)
+        if k_rows > 0:
+            row_loglik(lrec, qrec, rows[0], P, lo, m, ll)
+            if k_rows > 1:
+                tmp = np.empty(m)
+                for r in range(1, k_rows):
+                    row_loglik(lrec, qrec, rows[r], P, lo, m, tmp)
+                    for j in range(m):
+                        ll[j] += tmp[j]
         for j in range(m):
             if uniform_lw:
-                cd[j] = lw0
+                v = lw0
             else:
                 v = lwc[j] - lw_off
-                cd[j] = v if v > LOG_TINY else LOG_TINY
-        if k_rows > 0:
-            ll = lc[lo:hi]
-            tmp = np.empty(m)
-            for j in range(m):
-                ll[j] = 0.0
-            for r in range(k_rows):
-                row_loglik(lrec, qrec, rows[r], P, lo, m, tmp)
-                for j in range(m):
-                    ll[j] += tmp[j]
-            for j in range(m):
-                cd[j] = cd[j] + ll[j]
+                v = v if v > LOG_TINY else LOG_TINY
+            cd[j] = v + ll[j] if k_rows > 0 else v
         weigh_chunk(P, geo, cand, lc, lo, hi, ref, sums, argmax, c)
 
 
@@ -418,7 +451,7 @@ def _variant(fn: Any, suffix: str, parallel: bool, **bind: Any) -> Any:
 class Scratch(NamedTuple):
     """Working arrays of a step, allocated once per filter (see :func:`scratch`)."""
 
-    lc: np.ndarray  #: (N,) running chunk sums of the weights, then cumulative weights
+    lc: np.ndarray  #: (N,) the rows' log-likelihood, then relative weights, then cumulative
     anc: np.ndarray  #: (N,) int64 ancestors
     tab: np.ndarray  #: (N,) int64 bucket table of multinomial/residual resampling
     wsub: np.ndarray  #: (N,) weights for subtractive clustering
