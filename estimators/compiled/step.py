@@ -52,8 +52,8 @@ from numba import prange
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from estimators.compiled import cache, subtractive
 from estimators.compiled import resample as rs
-from estimators.compiled import subtractive
 from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
 from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
 from estimators.compiled.techniques import (
@@ -66,6 +66,9 @@ from estimators.compiled.techniques import (
 from models.kernels.common import INV_TWO_PI, PI, TWO_PI
 from models.kernels.table import STEP_VALUES
 from models.kernels.vmath import KERNEL_FASTMATH, vexp, vsincos
+
+# Concurrent processes (a parallel sweep) may save specialisations into one cache index.
+cache.lock_index_updates()
 
 #: ``N`` from which the parallel passes are used (below it, the serial ones).
 PARALLEL_MIN = 16_384
