@@ -1,4 +1,5 @@
-"""Shared fixtures: fixed seeds, short simulated episodes, paths to the shared real data."""
+"""Shared fixtures: fixed seeds, short simulated episodes, paths to the shared real data; two
+test workers when pytest-xdist is installed (:func:`pytest_cmdline_main`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,50 @@ from datasets.types import Episode
 REPO = Path(__file__).resolve().parents[1]
 #: The real datasets lie beside the checkout (never copied into the repository).
 SHARED_DATA = REPO.parent / "shared" / "data"
+#: Test worker processes when pytest-xdist (the test extra) is installed and neither ``-n`` nor
+#: ``--dist`` is given: the suite is mostly single-threaded (numba compiling, Hydra composing,
+#: one CLI subprocess at a time), so two workers use both cores of a 2-core CI machine.
+WORKERS = 2
+
+
+def _cores() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config: pytest.Config) -> None:
+    """The whole suite (``python -m pytest`` with no paths: the testpaths) runs on
+    :data:`WORKERS` workers, whole files each (``--dist loadfile``: a file's module fixtures,
+    such as the SLURM cluster of tests/test_slurm_cluster.py, are set up once, and its tests
+    run in their order). Named files or tests (``python -m pytest tests/test_cli.py``), ``-n``
+    or ``--dist`` given, ``-p no:xdist``, ``--pdb``, a machine with fewer cores and the workers
+    themselves run as pytest alone would."""
+    opt = config.option
+    if (
+        config.args_source != pytest.Config.ArgsSource.TESTPATHS
+        or not config.pluginmanager.hasplugin("xdist")
+        or hasattr(config, "workerinput")
+        or os.environ.get("PYTEST_XDIST_WORKER")
+        or getattr(opt, "numprocesses", None) is not None
+        or getattr(opt, "dist", "no") != "no"
+        or getattr(opt, "tx", None)
+        or getattr(opt, "usepdb", False)
+        or _cores() < WORKERS
+    ):
+        return
+    opt.numprocesses = WORKERS
+    opt.dist = "loadfile"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Worker processes compile kernels side by side: each update of a numba cache index is
+    # locked (estimators.compiled.cache.lock_index_updates), whether or not the engine is
+    # imported first.
+    from estimators.compiled import cache
+
+    cache.lock_index_updates()
 
 
 @pytest.fixture

@@ -164,7 +164,10 @@ def test_identical_with_threshold_and_extractors(extractor: str, short_episode: 
 
 
 def test_identical_on_the_parallel_kernels(short_episode: Episode) -> None:
-    compare_steps(short_episode, engine.PARALLEL_MIN + 1000, "stratified", "mean", None, k=3)
+    # max_weight: the parallel episode the thread tests below compile too. The extractors run
+    # in the step's serial finish in both variants (estimators.compiled.step.episode), so the
+    # weighted mean is checked by the serial tests above with the same code.
+    compare_steps(short_episode, engine.PARALLEL_MIN + 1000, "stratified", "max_weight", None, k=3)
 
 
 def test_building_blocks_match_numpy() -> None:

@@ -37,7 +37,17 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         REPO,
         source,
         ignore=shutil.ignore_patterns(
-            ".git", "outputs", "build", "*.egg-info", "__pycache__", ".*_cache", "site", ".venv"
+            ".git",
+            "outputs",
+            "build",
+            "*.egg-info",
+            "__pycache__",
+            ".*_cache",
+            "site",
+            ".venv",
+            # written by the suite's other worker while this copy is made
+            ".hypothesis",
+            ".benchmarks",
         ),
     )
     build = subprocess.run(
