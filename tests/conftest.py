@@ -19,6 +19,21 @@ SHARED_DATA = REPO.parent / "shared" / "data"
 #: ``--dist`` is given: the suite is mostly single-threaded (numba compiling, Hydra composing,
 #: one CLI subprocess at a time), so two workers use both cores of a 2-core CI machine.
 WORKERS = 2
+#: The files that take longest on a fresh clone (measured: 1.5-5 min each), handed to the
+#: workers first and longest first, so the two finish together instead of one waiting for the
+#: other's last long file; the other files follow in their usual order.
+LONGEST_FIRST = (
+    "test_fuzz.py",
+    "test_docs.py",
+    "test_combinations.py",
+    "test_sweeps.py",
+    "test_grade_cli.py",
+    "test_slurm_cluster.py",
+    "test_grading_workflow.py",
+    "test_compiled_techniques.py",
+    "test_compiled_models.py",
+    "test_sweeper.py",
+)
 
 
 def _cores() -> int:
@@ -50,6 +65,16 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
         return
     opt.numprocesses = WORKERS
     opt.dist = "loadfile"
+    opt.loadscopereorder = False  # keep the order of pytest_collection_modifyitems
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """On the workers, the files of :data:`LONGEST_FIRST` first (each file's tests keep their
+    order; every worker collects the same order, as pytest-xdist requires)."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 
 def pytest_configure(config: pytest.Config) -> None:
