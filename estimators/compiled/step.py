@@ -15,10 +15,9 @@ A step is two passes over the particles, both cut into the chunks of
    maximum, their running sum ``lc`` and the chunk sums of :class:`Geometry`'s named columns
    (:func:`weigh_chunk`). Combining the chunk sums in order gives the log-normaliser, the
    ESS, the weighted mean and covariance, and the max-weight particle, with no further pass;
-2. resampling by output chunk against the chunked cumulative weight
-   (:mod:`estimators.compiled.resample`; multinomial first builds its global cumulative
-   weight and bucket table by chunk too, in parallel); the next step's first pass gathers the
-   survivors.
+2. resampling: the global cumulative weight and its bucket table, built by chunk (in
+   parallel), then the ancestors by output chunk (:mod:`estimators.compiled.resample`); the
+   next step's first pass gathers the survivors.
 
 Mean and covariance come from sums of residuals ``r = x - ref`` about a reference point, the
 previous step's weighted mean (``ref``, kept with the particles), angle residuals wrapped:
@@ -60,8 +59,8 @@ from numba.extending import overload
 
 from estimators.compiled import cache, subtractive
 from estimators.compiled import resample as rs
-from estimators.compiled.dispatch import motion_prepare, motion_sample, row_loglik
-from estimators.compiled.streams import CHUNK, draw_chunk, next_uniform
+from estimators.compiled.dispatch import motion_draws, motion_prepare, motion_sample, row_loglik
+from estimators.compiled.streams import CHUNK, next_uniform
 from estimators.compiled.techniques import (
     jitter_chunk,
     kld_ancestors,
@@ -344,10 +343,10 @@ def predict_weigh(
                     g[j] = src[ac[j]]
             if jitter:
                 jitter_chunk(G, 0, m, geo, dims, root, streams[c])
-            draw_chunk(streams[c], m, U, Z)
+            motion_draws(mrec, streams[c], m, U, Z)
             motion_sample(mrec, sv, G, 0, P, lo, m, U, Z)
         else:
-            draw_chunk(streams[c], m, U, Z)
+            motion_draws(mrec, streams[c], m, U, Z)
             motion_sample(mrec, sv, P, lo, P, lo, m, U, Z)
         cd = cand[lo:hi]
         lwc = lw[lo:hi]
@@ -622,8 +621,7 @@ def _finish(geo, cfg, ext, P, lw, cand, streams, ref, avg, w, out, k, has_rows, 
                         anc[det.shape[0] + j] = rs.bucket_search(rc, tab, n, next_uniform(st))
             else:
                 u0 = next_uniform(streams[chunks]) if resampler == rs.SYSTEMATIC else 0.0
-                if resampler == rs.MULTINOMIAL:
-                    TABLES(lc, w.offs, w.fac, inv, tab)
+                TABLES(lc, w.offs, w.fac, inv, tab)
                 RESAMPLE(lc, w.offs, w.fac, inv, resampler, u0, streams, anc, tab)
             uniform_lw = True
             lw_off = 0.0
