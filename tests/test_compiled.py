@@ -164,7 +164,10 @@ def test_identical_with_threshold_and_extractors(extractor: str, short_episode: 
 
 
 def test_identical_on_the_parallel_kernels(short_episode: Episode) -> None:
-    compare_steps(short_episode, engine.PARALLEL_MIN + 1000, "stratified", "mean", None, k=3)
+    # max_weight: the parallel episode the thread tests below compile too. The extractors run
+    # in the step's serial finish in both variants (estimators.compiled.step.episode), so the
+    # weighted mean is checked by the serial tests above with the same code.
+    compare_steps(short_episode, engine.PARALLEL_MIN + 1000, "stratified", "max_weight", None, k=3)
 
 
 def test_building_blocks_match_numpy() -> None:
@@ -451,9 +454,9 @@ def test_multinomial_tables_by_chunk_match_the_serial_table(n: int) -> None:
     total = 0.0
     for c in range(chunks):
         part = w[c * rs.CHUNK : (c + 1) * rs.CHUNK] / fac[c]
-        lc[c * rs.CHUNK : (c + 1) * rs.CHUNK] = np.cumsum(part)
+        lc[c * rs.CHUNK : (c + 1) * rs.CHUNK] = part
         offs[c] = total
-        total += fac[c] * lc[min(n, (c + 1) * rs.CHUNK) - 1]
+        total += fac[c] * np.cumsum(part)[-1]
     want, want_tab = lc.copy(), np.empty(n, dtype=np.int64)
     rk.global_cumulative(want, offs, fac, 1.0 / total, n)
     rk.bucket_table(want, n, want_tab)
@@ -480,7 +483,7 @@ def test_bucket_search_is_searchsorted(weights: list[float], draws: list[float])
     lc = np.cumsum(w)  # one chunk: the local cumulative is the global one before scaling
     offs, fac = np.zeros(1), np.ones(1)
     tab = np.empty(n, dtype=np.int64)
-    g = lc.copy()
+    g = w.copy()
     rk.global_cumulative(g, offs, fac, 1.0 / lc[-1], n)
     rk.bucket_table(g, n, tab)
     ref_cum = lc * (1.0 / lc[-1])  # the kernels scale by the inverse total
