@@ -142,8 +142,10 @@ def test_proposal_run_same_seed_same_run_whatever_the_threads_or_calls(
     short_episode: Episode, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The preset's combination (proposal, regularisation, resets drawn from motion-model
-    templates, here with a 3-nat threshold so they fire): the same run with 1 or all threads,
-    serial or parallel kernels, whole episode or step by step."""
+    templates, here with a 3-nat threshold so they fire): the same run with 1 or all threads
+    and whole episode or step by step; the serial kernels agree with the parallel ones to
+    round-off (1e-12 m measured: the proposal's algebra is compiled into each variant, and
+    LLVM may fuse its multiply-adds differently in the two)."""
     ep = short_episode
     n = engine.PARALLEL_MIN + 3000
 
@@ -178,5 +180,18 @@ def test_proposal_run_same_seed_same_run_whatever_the_threads_or_calls(
     assert_same(one, many)
     assert_same(go(whole=False), one)
     monkeypatch.setattr(engine, "PARALLEL_MIN", 10**9)
-    assert_same(go(), one)
+    serial = go()
+    np.testing.assert_allclose(serial.means, one.means, rtol=1e-9, atol=1e-10)
+    np.testing.assert_array_equal(serial.recovered, one.recovered)
     assert not np.array_equal(go(seed=6).means, one.means)
+
+
+def test_no_op_kernels_taking_model_records_have_no_cache_index_of_their_own() -> None:
+    """The plain engine's stand-ins that take model records are overloads compiled into their
+    caller: a cached dispatcher would list every record type it met (a user's too) in its
+    cache index, and a process that cannot import that user's module could not load it."""
+    import numba.core.registry
+
+    for name in ("reset_probe", "step_noise", "propose"):
+        fn = engine._TECHNIQUES_OFF[name]
+        assert not isinstance(fn, numba.core.registry.CPUDispatcher), name

@@ -857,10 +857,22 @@ def _off_kld(P, geo, cfg, lc, tab, stream, anc, keys, used):
     return 0
 
 
-@nb.njit(cache=True)
 def _off_probe(lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, fit, stream, wsub, probe):
-    """See :func:`_off_jitter` (resetting's probe, ``Settings.reset`` False)."""
-    return 0.0
+    """See :func:`_off_jitter` (resetting's probe, ``Settings.reset`` False). An overload,
+    compiled into its caller: a cached function of its own would list the model records it
+    was compiled for in its cache index, which a process that cannot import a user's record
+    module cannot read (see :func:`record_tag`)."""
+    raise NotImplementedError("called from compiled code only")
+
+
+@overload(_off_probe)
+def _off_probe_impl(
+    lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, fit, stream, wsub, probe
+):  # fmt: skip
+    def impl(lrec, qrec, geo, cfg, rows, P, lw, uniform_lw, lw_off, fit, stream, wsub, probe):
+        return 0.0
+
+    return impl
 
 
 @nb.njit(cache=True)
@@ -869,15 +881,30 @@ def _off_trigger(gap, threshold, average_drop, alpha_fast, alpha_slow, avg):
     return False
 
 
-@nb.njit(cache=True)
 def _off_step_noise(mrec, sv, q, qchol):
-    """See :func:`_off_jitter` (the linearised proposal, ``Settings.proposal`` False)."""
-    return False
+    """See :func:`_off_probe` (the linearised proposal, ``Settings.proposal`` False)."""
+    raise NotImplementedError("called from compiled code only")
 
 
-@nb.njit(cache=True)
+@overload(_off_step_noise)
+def _off_step_noise_impl(mrec, sv, q, qchol):
+    def impl(mrec, sv, q, qchol):
+        return False
+
+    return impl
+
+
 def _off_propose(mrec, qrec, geo, sv, q, qchol, rows, src, s0, P, lo, m, Z, fd_step, corr):
-    """See :func:`_off_jitter` (the linearised proposal's draws)."""
+    """See :func:`_off_probe` (the linearised proposal's draws)."""
+    raise NotImplementedError("called from compiled code only")
+
+
+@overload(_off_propose)
+def _off_propose_impl(mrec, qrec, geo, sv, q, qchol, rows, src, s0, P, lo, m, Z, fd_step, corr):
+    def impl(mrec, qrec, geo, sv, q, qchol, rows, src, s0, P, lo, m, Z, fd_step, corr):
+        return None
+
+    return impl
 
 
 #: The technique kernels an engine compiled without the robustness techniques binds instead.
