@@ -34,7 +34,8 @@ evaluation:
   align: false         # true: SE(2) Umeyama-align the estimate onto the truth before ATE/RPE/NEES
                        # (for logs whose estimate and truth frames differ; map-frame runs: false)
 
-# Robustness techniques of the particle filter (numpy path; docs/explanation/pf-robustness.md).
+# Robustness techniques of the particle filter (docs/explanation/pf-robustness.md says which
+# run on the compiled engine).
 # All off by default: the report's filter. The presets for the better models turn some on.
 pf:
   # Gaussian-kernel roughening after resampling, bandwidth = scale x the optimal

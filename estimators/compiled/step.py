@@ -30,7 +30,8 @@ mean whenever the cloud's angles lie within pi of the reference, which a trackin
 Serial and parallel: every pass is compiled twice from the same source, a serial version
 (small ``N``, where thread start-up costs more than it saves) and a ``parallel=True`` one,
 and the episode twice, each calling its own passes, so a run compiles only the one it uses.
-Both give bit-identical results: reductions are done per chunk, then over chunks in order.
+Both give bit-identical results: reductions are done per chunk, then over chunks in order
+(with the linearised proposal on they agree to round-off, about 1e-12, not bit for bit).
 
 Plain and full: numba types and compiles every function a kernel can call, taken branch or
 not, so the kernels of the robustness techniques (:mod:`estimators.compiled.techniques`) would
