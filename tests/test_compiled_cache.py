@@ -95,3 +95,24 @@ def test_the_lock_is_installed_once_and_clear_removes_its_files(tmp_path: Path) 
         (cached / name).write_bytes(pickle.dumps(name))
     assert cache.clear(tmp_path) == 3
     assert [p.name for p in cached.iterdir()] == ["keep.pyc"]
+
+
+def test_the_parallel_engine_starts_numba_threads_before_it_runs() -> None:
+    """Asking for the parallel episode starts numba's threading layer: an engine whose
+    parallel passes all load from the on-disk cache would otherwise call the scheduler
+    through a null pointer (run in a fresh process, since the layer starts once)."""
+    code = (
+        "from numba.np.ufunc import parallel\n"
+        "from estimators.compiled import step\n"
+        "assert not parallel._is_initialized\n"
+        "step.episode('serial', techniques=False)\n"
+        "assert not parallel._is_initialized\n"
+        "step.episode('parallel', techniques=False)\n"
+        "assert parallel._is_initialized\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"

@@ -926,6 +926,20 @@ _SHARED: dict[tuple[str, bool], tuple[Any, Any]] = {}
 _EPISODES: dict[tuple[str, str, bool], Any] = {}
 
 
+def launch_threads() -> None:
+    """Start numba's threading layer (once per process) before a parallel engine runs.
+
+    The episode itself is not a ``parallel=True`` function: it calls the parallel passes. When
+    every one of them comes from numba's on-disk cache, nothing in the process compiles a
+    parallel loop or loads a cached function of its own that starts the threading layer, so
+    the passes' calls into its scheduler resolve to a null pointer and the process crashes
+    (a segmentation fault). Starting the layer first makes those calls resolve."""
+    from numba.np.ufunc import parallel
+
+    if not parallel._is_initialized:
+        parallel._launch_threads()
+
+
 def episode(variant: str, tag: str = "", techniques: bool = True) -> Any:
     """The episode dispatcher of ``variant`` (``"serial"`` or ``"parallel"``), compiled on
     first use of each signature.
@@ -940,6 +954,8 @@ def episode(variant: str, tag: str = "", techniques: bool = True) -> Any:
     (``reg_h == 0``, ``reset``, ``kld``, ``proposal`` False, ``temper_fraction == 0``).
     """
     key = (variant, tag, techniques)
+    if variant == "parallel":
+        launch_threads()
     if key not in _EPISODES:
         par, base = _PASSES[variant]
         off = {} if techniques else _TECHNIQUES_OFF
